@@ -1,0 +1,308 @@
+"""Measurement likelihoods of poses against particles' own tiled maps, scan matching, proposal.
+
+Model parameters travel as one float64 array ``mp`` (indices below), built by
+``algorithms.grid_fastslam.MeasurementModel.params()``.
+
+Two measurement models:
+- likelihood field (default): each beam end point is scored by its distance to the nearest
+  occupied cell (log-odds > 0) within a window of ``win`` cells, ``p = z_hit exp(-d^2 / 2 s^2) +
+  z_rand``;
+- beam model (Probabilistic Robotics ch. 6.2): the expected range is ray cast in the particle's
+  map and the measured range scored by the hit / short / max / random mixture.
+No-return beams (r >= max_range) and beams below min_range are skipped by both.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from .motion import _wrap, decompose, log_motion_density, motion_stds
+from .tilemap import tile_get
+
+# indices into the model parameter array
+OX, OY, RES, ROWS, COLS, MAXR, MINR, SIGMA, ZHIT, ZRAND, WIN, MODEL, ZSHORT, LSHORT, ZMAX, GAIN = range(16)
+N_PARAMS = 16
+MODEL_FIELD = 0
+MODEL_BEAM = 1
+
+
+@njit(cache=True)
+def _cast_tiles(pool, table, p, x, y, c, s, mp):
+    ox, oy, res = mp[OX], mp[OY], mp[RES]
+    rows, cols = int(mp[ROWS]), int(mp[COLS])
+    max_range = mp[MAXR]
+    px = (x - ox) / res
+    py = (y - oy) / res
+    j = int(np.floor(px))
+    i = int(np.floor(py))
+    if tile_get(pool, table, p, i, j, rows, cols) > 0:
+        return 0.0
+    maxc = max_range / res
+    step_j = 1 if c > 0 else -1
+    step_i = 1 if s > 0 else -1
+    tmx = ((j + 1 - px) / c) if c > 0 else (((px - j) / -c) if c < 0 else np.inf)
+    tmy = ((i + 1 - py) / s) if s > 0 else (((py - i) / -s) if s < 0 else np.inf)
+    tdx = abs(1.0 / c) if c != 0 else np.inf
+    tdy = abs(1.0 / s) if s != 0 else np.inf
+    while True:
+        if tmx < tmy:
+            t = tmx
+            j += step_j
+            tmx += tdx
+        else:
+            t = tmy
+            i += step_i
+            tmy += tdy
+        if t >= maxc:
+            return max_range
+        if i < -1 or j < -1 or i > rows or j > cols:
+            return max_range
+        if tile_get(pool, table, p, i, j, rows, cols) > 0:
+            return t * res
+
+
+@njit(cache=True)
+def score_one(pool, table, p, x, y, th, ranges, ca, sa, bidx, mp):
+    """(log-likelihood, sum of per-beam probabilities, matched beams, valid beams) of one pose."""
+    ox, oy, res = mp[OX], mp[OY], mp[RES]
+    rows, cols = int(mp[ROWS]), int(mp[COLS])
+    max_range, min_range = mp[MAXR], mp[MINR]
+    sigma = mp[SIGMA]
+    z_hit, z_rand = mp[ZHIT], mp[ZRAND]
+    w = int(mp[WIN])
+    inv2s2 = 0.5 / (sigma * sigma)
+    c = np.cos(th)
+    s = np.sin(th)
+    ll = 0.0
+    sp = 0.0
+    matched = 0
+    valid = 0
+    beam = mp[MODEL] == MODEL_BEAM
+    for kk in range(bidx.shape[0]):
+        k = bidx[kk]
+        r = ranges[k]
+        if r >= max_range or r < min_range or r != r:
+            continue
+        valid += 1
+        bc = c * ca[k] - s * sa[k]
+        bs = s * ca[k] + c * sa[k]
+        if beam:
+            zs = _cast_tiles(pool, table, p, x, y, bc, bs, mp)
+            d = r - zs
+            pr = z_hit * np.exp(-d * d * inv2s2)
+            if zs < max_range:
+                matched += 1
+            if r < zs:
+                pr += mp[ZSHORT] * np.exp(-mp[LSHORT] * r)
+            pr += z_rand
+        else:
+            fx = (x + r * bc - ox) / res
+            fy = (y + r * bs - oy) / res
+            ci = int(np.floor(fy))
+            cj = int(np.floor(fx))
+            best = np.inf
+            for di in range(-w, w + 1):
+                for dj in range(-w, w + 1):
+                    if tile_get(pool, table, p, ci + di, cj + dj, rows, cols) > 0:
+                        ddx = cj + dj + 0.5 - fx
+                        ddy = ci + di + 0.5 - fy
+                        d2 = ddx * ddx + ddy * ddy
+                        if d2 < best:
+                            best = d2
+            if best < np.inf:
+                matched += 1
+                d2m = best * res * res
+            else:
+                d2m = (w + 1.0) * (w + 1.0) * res * res
+            pr = z_hit * np.exp(-d2m * inv2s2) + z_rand
+        ll += np.log(pr)
+        sp += pr
+    return ll, sp, matched, valid
+
+
+@njit(cache=True, parallel=True)
+def score_poses(pool, table, owners, poses, ranges, ca, sa, bidx, mp):
+    """Score M poses (M, 3), pose m in the map of particle ``owners[m]``.
+
+    Returns (loglik (M,), sumprob (M,), matched fraction (M,))."""
+    M = poses.shape[0]
+    ll = np.empty(M)
+    sp = np.empty(M)
+    fr = np.empty(M)
+    for m in prange(M):
+        a, b, c, v = score_one(pool, table, owners[m], poses[m, 0], poses[m, 1], poses[m, 2],
+                               ranges, ca, sa, bidx, mp)
+        ll[m] = a
+        sp[m] = b
+        fr[m] = c / v if v > 0 else 0.0
+    return ll, sp, fr
+
+
+@njit(cache=True)
+def _clamp_pose(x, y, lo, hi):
+    if x < lo[0]:
+        x = lo[0]
+    elif x > hi[0]:
+        x = hi[0]
+    if y < lo[1]:
+        y = lo[1]
+    elif y > hi[1]:
+        y = hi[1]
+    return x, y
+
+
+@njit(cache=True, parallel=True)
+def scan_match(pool, table, start, ranges, ca, sa, bidx, mp, step_xy, step_th, levels, max_iter,
+               lo, hi):
+    """Hill-climbing scan matcher (as GMapping's): from each start pose (N, 3) try +-step in x, y
+    and theta in particle p's own map, keep the best, halve the steps ``levels`` times.
+
+    Returns (matched poses (N, 3), log-likelihood (N,), matched-beam fraction (N,))."""
+    N = start.shape[0]
+    out = np.empty_like(start)
+    best_ll = np.empty(N)
+    frac = np.empty(N)
+    for p in prange(N):
+        bx = start[p, 0]
+        by = start[p, 1]
+        bt = start[p, 2]
+        bl, _, bm, bv = score_one(pool, table, p, bx, by, bt, ranges, ca, sa, bidx, mp)
+        sxy = step_xy
+        sth = step_th
+        for _lvl in range(levels):
+            for _it in range(max_iter):
+                improved = False
+                cx, cy, ct = bx, by, bt
+                for mv in range(6):
+                    x, y, t = cx, cy, ct
+                    if mv == 0:
+                        x += sxy
+                    elif mv == 1:
+                        x -= sxy
+                    elif mv == 2:
+                        y += sxy
+                    elif mv == 3:
+                        y -= sxy
+                    elif mv == 4:
+                        t = _wrap(t + sth)
+                    else:
+                        t = _wrap(t - sth)
+                    x, y = _clamp_pose(x, y, lo, hi)
+                    l, _, m, v = score_one(pool, table, p, x, y, t, ranges, ca, sa, bidx, mp)
+                    if l > bl:
+                        bl, bm, bv = l, m, v
+                        bx, by, bt = x, y, t
+                        improved = True
+                if not improved:
+                    break
+            sxy *= 0.5
+            sth *= 0.5
+        out[p, 0] = bx
+        out[p, 1] = by
+        out[p, 2] = bt
+        best_ll[p] = bl
+        frac[p] = bm / bv if bv > 0 else 0.0
+    return out, best_ll, frac
+
+
+@njit(cache=True)
+def _chol3(a):
+    L = np.zeros((3, 3))
+    for i in range(3):
+        for j in range(i + 1):
+            s = a[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            if i == j:
+                L[i, i] = np.sqrt(max(s, 1e-18))
+            else:
+                L[i, j] = s / L[j, j]
+    return L
+
+
+@njit(cache=True, parallel=True)
+def gaussian_proposal(pool, table, prev, matched, ok, fallback, z_samp, z_new, prop_sigma,
+                      ranges, ca, sa, bidx, mp, o0, o1, alphas, lo, hi):
+    """FastSLAM 2.0 / GMapping proposal around the matched pose.
+
+    For particle p with ``ok[p]``: draw K poses s_k = matched + prop_sigma * z_samp[p, k], weight
+    each by motion density x measurement likelihood, fit a Gaussian (mean, covariance) to the
+    weighted samples and draw the new pose from it (with ``z_new[p]``). The importance weight is the
+    Monte Carlo estimate of p(z | x_{t-1}, u) = mean_k p(z|s_k) p(s_k|x_{t-1},u) / q(s_k), so it
+    stays comparable with the fallback, where the pose is the motion-model sample ``fallback[p]``
+    and the weight its measurement likelihood.
+
+    Returns (new poses (N, 3), log weight increment (N,), proposal covariance trace (N,))."""
+    N = prev.shape[0]
+    K = z_samp.shape[1]
+    gain = mp[GAIN]
+    rot1, trans, rot2 = decompose(o0, o1)
+    s_r1, s_t, s_r2 = motion_stds(rot1, trans, rot2, alphas)
+    out = np.empty_like(prev)
+    logw = np.empty(N)
+    spread = np.zeros(N)
+    log_q_norm = -np.log(prop_sigma[0] * prop_sigma[1] * prop_sigma[2]) - 1.5 * np.log(2.0 * np.pi)
+    for p in prange(N):
+        if not ok[p]:
+            x, y, t = fallback[p, 0], fallback[p, 1], fallback[p, 2]
+            l, _, _, _ = score_one(pool, table, p, x, y, t, ranges, ca, sa, bidx, mp)
+            out[p, 0] = x
+            out[p, 1] = y
+            out[p, 2] = t
+            logw[p] = gain * l
+            continue
+        samp = np.empty((K, 3))
+        lk = np.empty(K)
+        lw = np.empty(K)
+        for k in range(K):
+            x = matched[p, 0] + prop_sigma[0] * z_samp[p, k, 0]
+            y = matched[p, 1] + prop_sigma[1] * z_samp[p, k, 1]
+            x, y = _clamp_pose(x, y, lo, hi)
+            t = _wrap(matched[p, 2] + prop_sigma[2] * z_samp[p, k, 2])
+            samp[k, 0] = x
+            samp[k, 1] = y
+            samp[k, 2] = t
+            l, _, _, _ = score_one(pool, table, p, x, y, t, ranges, ca, sa, bidx, mp)
+            lm = log_motion_density(prev[p], samp[k], rot1, trans, rot2, s_r1, s_t, s_r2)
+            lq = log_q_norm - 0.5 * (z_samp[p, k, 0] ** 2 + z_samp[p, k, 1] ** 2 + z_samp[p, k, 2] ** 2)
+            lk[k] = gain * l + lm
+            lw[k] = lk[k] - lq
+        mx = lk.max()
+        wsum = 0.0
+        w = np.empty(K)
+        for k in range(K):
+            w[k] = np.exp(lk[k] - mx)
+            wsum += w[k]
+        mean = np.zeros(3)
+        for k in range(K):
+            mean[0] += w[k] * samp[k, 0]
+            mean[1] += w[k] * samp[k, 1]
+            mean[2] += w[k] * _wrap(samp[k, 2] - matched[p, 2])
+        mean /= wsum
+        cov = np.zeros((3, 3))
+        d = np.empty(3)
+        for k in range(K):
+            d[0] = samp[k, 0] - mean[0]
+            d[1] = samp[k, 1] - mean[1]
+            d[2] = _wrap(samp[k, 2] - matched[p, 2]) - mean[2]
+            for a in range(3):
+                for b in range(3):
+                    cov[a, b] += w[k] * d[a] * d[b]
+        cov /= wsum
+        for a in range(3):
+            cov[a, a] += 1e-12
+        L = _chol3(cov)
+        nx = mean[0] + L[0, 0] * z_new[p, 0]
+        ny = mean[1] + L[1, 0] * z_new[p, 0] + L[1, 1] * z_new[p, 1]
+        nt = mean[2] + L[2, 0] * z_new[p, 0] + L[2, 1] * z_new[p, 1] + L[2, 2] * z_new[p, 2]
+        nx, ny = _clamp_pose(nx, ny, lo, hi)
+        out[p, 0] = nx
+        out[p, 1] = ny
+        out[p, 2] = _wrap(matched[p, 2] + nt)
+        mw = lw.max()
+        acc = 0.0
+        for k in range(K):
+            acc += np.exp(lw[k] - mw)
+        logw[p] = mw + np.log(acc / K)
+        spread[p] = cov[0, 0] + cov[1, 1]
+    return out, logw, spread

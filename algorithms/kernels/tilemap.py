@@ -1,0 +1,237 @@
+"""Copy-on-write tiled log-odds grids, one per particle, sharing unchanged tiles.
+
+Layout: ``pool`` (P, T, T) float32 holds tile contents; ``table`` (N, TY, TX) int32 maps each
+particle's tile slot to a pool tile; ``refcnt`` (P,) counts table references. Tile 0 is the shared
+"unknown" tile (all zeros) and is never written. A particle may write a tile only when it is its
+sole owner (refcnt == 1); otherwise the tile is copied first. Writing happens in three phases so
+that particles update in parallel without racing on the free list:
+
+1. ``mark_cow`` (parallel): which of its tiles each particle's scan will touch that it does not
+   own alone.
+2. ``assign_cow`` (serial, proportional to tiles, not cells): give each such slot a private copy.
+3. ``integrate_scans`` (parallel): add the log-odds of each beam's free cells and hit cell.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+TILE_SHIFT = 4
+TILE = 1 << TILE_SHIFT
+TILE_MASK = TILE - 1
+
+
+@njit(cache=True, inline="always")
+def tile_get(pool, table, p, i, j, rows, cols):
+    if i < 0 or j < 0 or i >= rows or j >= cols:
+        return np.float32(0.0)
+    return pool[table[p, i >> TILE_SHIFT, j >> TILE_SHIFT], i & TILE_MASK, j & TILE_MASK]
+
+
+@njit(cache=True)
+def trace_beam(px, py, ca, sa, dist, buf_i, buf_j):
+    """Cells crossed by the segment from (px, py) (cell units) along (ca, sa) for ``dist`` cells.
+
+    Writes the crossed cells in order into ``buf_i``/``buf_j`` (start and end cell included) and
+    returns their count (capped at the buffer length).
+    """
+    j = int(np.floor(px))
+    i = int(np.floor(py))
+    n = 0
+    cap = buf_i.shape[0]
+    buf_i[0] = i
+    buf_j[0] = j
+    n = 1
+    if ca > 0.0:
+        step_j = 1
+        tmx = (j + 1 - px) / ca
+        tdx = 1.0 / ca
+    elif ca < 0.0:
+        step_j = -1
+        tmx = (px - j) / (-ca)
+        tdx = -1.0 / ca
+    else:
+        step_j = 0
+        tmx = np.inf
+        tdx = np.inf
+    if sa > 0.0:
+        step_i = 1
+        tmy = (i + 1 - py) / sa
+        tdy = 1.0 / sa
+    elif sa < 0.0:
+        step_i = -1
+        tmy = (py - i) / (-sa)
+        tdy = -1.0 / sa
+    else:
+        step_i = 0
+        tmy = np.inf
+        tdy = np.inf
+    while n < cap:
+        if tmx < tmy:
+            if tmx > dist:
+                break
+            j += step_j
+            tmx += tdx
+        else:
+            if tmy > dist:
+                break
+            i += step_i
+            tmy += tdy
+        buf_i[n] = i
+        buf_j[n] = j
+        n += 1
+    return n
+
+
+@njit(cache=True, inline="always")
+def _beam_length(r, max_range, usable_range):
+    """Length (m) to trace and whether the beam ends in a hit."""
+    if r >= max_range or r != r:
+        return min(usable_range, max_range), False
+    if r > usable_range:
+        return usable_range, False
+    return r, True
+
+
+@njit(cache=True, parallel=True)
+def mark_cow(table, refcnt, poses, ranges, ca, sa, ox, oy, res, rows, cols, max_range,
+             usable_range, min_range, need):
+    """Set need[p, ti, tj] where particle p's scan touches a tile it does not own alone.
+
+    Returns the count of such tiles per particle."""
+    N = poses.shape[0]
+    B = ranges.shape[0]
+    counts = np.zeros(N, dtype=np.int64)
+    cap = int(2.0 * max(usable_range, 1e-9) / res) + 8
+    for p in prange(N):
+        bi = np.empty(cap, dtype=np.int64)
+        bj = np.empty(cap, dtype=np.int64)
+        x = poses[p, 0]
+        y = poses[p, 1]
+        c = np.cos(poses[p, 2])
+        s = np.sin(poses[p, 2])
+        px = (x - ox) / res
+        py = (y - oy) / res
+        cnt = 0
+        for b in range(B):
+            r = ranges[b]
+            if r < min_range:
+                continue
+            length, hit = _beam_length(r, max_range, usable_range)
+            bc = c * ca[b] - s * sa[b]
+            bs = s * ca[b] + c * sa[b]
+            n = trace_beam(px, py, bc, bs, length / res, bi, bj)
+            for k in range(n):
+                i = bi[k]
+                j = bj[k]
+                if i < 0 or j < 0 or i >= rows or j >= cols:
+                    continue
+                ti = i >> TILE_SHIFT
+                tj = j >> TILE_SHIFT
+                if need[p, ti, tj]:
+                    continue
+                t = table[p, ti, tj]
+                if t == 0 or refcnt[t] > 1:
+                    need[p, ti, tj] = True
+                    cnt += 1
+        counts[p] = cnt
+    return counts
+
+
+@njit(cache=True)
+def assign_cow(pool, table, refcnt, need, free_stack, nfree):
+    """Give every needed slot a private copy of its tile; returns the new free count."""
+    N, TY, TX = table.shape
+    for p in range(N):
+        for ti in range(TY):
+            for tj in range(TX):
+                if not need[p, ti, tj]:
+                    continue
+                need[p, ti, tj] = False
+                src = table[p, ti, tj]
+                if src != 0 and refcnt[src] == 1:
+                    continue
+                nfree -= 1
+                dst = free_stack[nfree]
+                pool[dst] = pool[src]
+                if src != 0:
+                    refcnt[src] -= 1
+                refcnt[dst] = 1
+                table[p, ti, tj] = dst
+    return nfree
+
+
+@njit(cache=True, parallel=True)
+def integrate_scans(pool, table, poses, ranges, ca, sa, ox, oy, res, rows, cols, max_range,
+                    usable_range, min_range, l_free, l_occ, l_min, l_max):
+    """Add one scan to each particle's grid at its pose: free cells along beams, the hit cell."""
+    N = poses.shape[0]
+    B = ranges.shape[0]
+    cap = int(2.0 * max(usable_range, 1e-9) / res) + 8
+    for p in prange(N):
+        bi = np.empty(cap, dtype=np.int64)
+        bj = np.empty(cap, dtype=np.int64)
+        c = np.cos(poses[p, 2])
+        s = np.sin(poses[p, 2])
+        px = (poses[p, 0] - ox) / res
+        py = (poses[p, 1] - oy) / res
+        for b in range(B):
+            r = ranges[b]
+            if r < min_range:
+                continue
+            length, hit = _beam_length(r, max_range, usable_range)
+            bc = c * ca[b] - s * sa[b]
+            bs = s * ca[b] + c * sa[b]
+            n = trace_beam(px, py, bc, bs, length / res, bi, bj)
+            last = n - 1 if hit else n
+            for k in range(n):
+                i = bi[k]
+                j = bj[k]
+                if i < 0 or j < 0 or i >= rows or j >= cols:
+                    continue
+                t = table[p, i >> TILE_SHIFT, j >> TILE_SHIFT]
+                if t == 0:
+                    continue  # cannot happen after assign_cow; never write the shared tile
+                li = i & TILE_MASK
+                lj = j & TILE_MASK
+                v = pool[t, li, lj] + (l_occ if k == last else l_free)
+                if v < l_min:
+                    v = l_min
+                elif v > l_max:
+                    v = l_max
+                pool[t, li, lj] = v
+
+
+@njit(cache=True)
+def resample_tables(table, refcnt, idx, free_stack, nfree):
+    """New tables for particles ``idx`` (copies of slot indices, tiles shared); frees orphans."""
+    N, TY, TX = table.shape
+    M = idx.shape[0]
+    new = np.empty((M, TY, TX), dtype=table.dtype)
+    for m in range(M):
+        for ti in range(TY):
+            for tj in range(TX):
+                t = table[idx[m], ti, tj]
+                new[m, ti, tj] = t
+                if t != 0:
+                    refcnt[t] += 1
+    for p in range(N):
+        for ti in range(TY):
+            for tj in range(TX):
+                t = table[p, ti, tj]
+                if t != 0:
+                    refcnt[t] -= 1
+                    if refcnt[t] == 0:
+                        free_stack[nfree] = t
+                        nfree += 1
+    return new, nfree
+
+
+@njit(cache=True, parallel=True)
+def dense_of(pool, table, p, rows, cols):
+    """Particle p's full log-odds grid (rows, cols) as a dense float32 array."""
+    out = np.empty((rows, cols), dtype=np.float32)
+    for i in prange(rows):
+        for j in range(cols):
+            out[i, j] = pool[table[p, i >> TILE_SHIFT, j >> TILE_SHIFT], i & TILE_MASK, j & TILE_MASK]
+    return out

@@ -1,0 +1,119 @@
+"""Core value types shared by every estimator.
+
+These types are plain data: an estimator sees a :class:`Setup` once and then one :class:`Frame`
+per time step. They know nothing of the benchmark harness, so any robot program can build them.
+
+Conventions: poses are ``(x, y, theta)`` in metres and radians, theta counter-clockwise from +x
+and wrapped to (-pi, pi]. A LiDAR range equal to (or above) the sensor's ``max_range`` means
+"no return".
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+def wrap_angle(a):
+    """Wrap angles to (-pi, pi]."""
+    a = np.asarray(a, dtype=float)
+    w = np.mod(a + np.pi, 2.0 * np.pi) - np.pi
+    w = np.where(w == -np.pi, np.pi, w)
+    return w if w.ndim else float(w)
+
+
+@dataclass(frozen=True)
+class MapSpec:
+    """A regular grid over the plane: cell (row i, col j) covers
+    ``[ox + j*res, ox + (j+1)*res) x [oy + i*res, oy + (i+1)*res)``; row 0 is the bottom."""
+
+    resolution: float
+    origin: tuple[float, float]
+    shape: tuple[int, int]  # (rows, cols)
+
+    @property
+    def width(self) -> float:
+        return self.shape[1] * self.resolution
+
+    @property
+    def height(self) -> float:
+        return self.shape[0] * self.resolution
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        """(x_min, y_min, x_max, y_max) in metres."""
+        ox, oy = self.origin
+        return ox, oy, ox + self.width, oy + self.height
+
+    def world_to_cell(self, xy):
+        xy = np.asarray(xy, dtype=float)
+        j = np.floor((xy[..., 0] - self.origin[0]) / self.resolution).astype(np.int64)
+        i = np.floor((xy[..., 1] - self.origin[1]) / self.resolution).astype(np.int64)
+        return i, j
+
+    def cell_centres(self):
+        """Return (X, Y) arrays of cell-centre coordinates, each of ``shape``."""
+        ox, oy = self.origin
+        r = self.resolution
+        xs = ox + (np.arange(self.shape[1]) + 0.5) * r
+        ys = oy + (np.arange(self.shape[0]) + 0.5) * r
+        return np.meshgrid(xs, ys)
+
+
+@dataclass(frozen=True)
+class LidarSpec:
+    """Planar range finder: beam angles in the robot frame (rad), range limits and nominal noise."""
+
+    angles: np.ndarray
+    max_range: float
+    min_range: float = 0.0
+    range_sigma: float = 0.0
+
+    @property
+    def beams(self) -> int:
+        return int(len(self.angles))
+
+    @property
+    def fov(self) -> float:
+        """Angular span covered by the beams (rad), including one increment."""
+        a = np.asarray(self.angles)
+        if len(a) < 2:
+            return 0.0
+        inc = (a[-1] - a[0]) / (len(a) - 1)
+        return float(abs(a[-1] - a[0]) + abs(inc))
+
+
+@dataclass(frozen=True)
+class LandmarkSensorSpec:
+    """Range-bearing sensor of point landmarks with known ids."""
+
+    max_range: float
+    fov: float
+    range_sigma: float
+    bearing_sigma: float
+
+
+@dataclass(frozen=True)
+class Setup:
+    """What an estimator is told once before the first frame."""
+
+    initial_pose: np.ndarray
+    map_spec: MapSpec
+    lidar: LidarSpec | None = None
+    landmark_sensor: LandmarkSensorSpec | None = None
+    motion_alphas: tuple[float, float, float, float] = (0.005, 0.005, 0.01, 0.01)
+    provides: frozenset = frozenset({"odometry"})
+    n_landmarks: int = 0  # upper bound on landmark ids + 1 where known (0: unknown)
+
+
+@dataclass
+class Frame:
+    """One time step of sensor data."""
+
+    index: int
+    t: float
+    odom: np.ndarray  # (3,) raw odometry pose reading
+    ranges: np.ndarray | None = None  # (B,) LiDAR ranges, >= max_range = no return
+    sightings: np.ndarray | None = None  # (K, 3): landmark id, range (m), bearing (rad)
+    gt: np.ndarray | None = None  # (3,) ground-truth pose where known
+    extra: dict = field(default_factory=dict)

@@ -1,0 +1,231 @@
+"""CARMEN log reader and writer, and Kuemmerle et al. (2009) relation files.
+
+Read: ``ODOM``, ``FLASER`` (180 deg front laser), ``ROBOTLASER1`` and ``RAWLASER1..4`` lines; one
+frame per laser line, in file order (timestamps may go backwards: file order is kept). A laser
+line's odometry is its own pose triple (FLASER, ROBOTLASER1) or the latest ``ODOM`` (RAWLASER).
+Ranges at or above the log's no-return value read as no return.
+
+Write: ``ODOM`` and ``ROBOTLASER1`` lines (which carry the beam geometry), so that other SLAM
+tools can run on simulated scenes.
+"""
+from __future__ import annotations
+
+import gzip
+import math
+from pathlib import Path
+
+import numpy as np
+
+from algorithms.types import LidarSpec, MapSpec
+
+from .dataset import Dataset
+from .errors import DatasetError, located
+
+LASER_TAGS = ("FLASER", "ROBOTLASER1", "RAWLASER1", "RAWLASER2", "RAWLASER3", "RAWLASER4")
+
+
+def _open_text(path: Path):
+    if path.suffix == ".gz":
+        return gzip.open(path, "rt", encoding="ascii", errors="replace")
+    return open(path, "rt", encoding="ascii", errors="replace")
+
+
+def _floats(path, lineno, tag, field, tokens):
+    try:
+        vals = [float(v) for v in tokens]
+    except ValueError:
+        raise DatasetError(located(f"{path}:{lineno}", f"{tag} {field}", f"not a number in {' '.join(tokens)[:60]!r}")) from None
+    if not all(math.isfinite(v) for v in vals):
+        raise DatasetError(located(f"{path}:{lineno}", f"{tag} {field}", "value is not finite (NaN or inf)"))
+    return vals
+
+
+def _count(path, lineno, tag, field, tok):
+    try:
+        n = int(tok)
+    except ValueError:
+        raise DatasetError(located(f"{path}:{lineno}", f"{tag} {field}", f"expected an integer count, got {tok!r}")) from None
+    if n < 0:
+        raise DatasetError(located(f"{path}:{lineno}", f"{tag} {field}", "negative count"))
+    return n
+
+
+def read_carmen(path, resolution: float = 0.05, max_range: float | None = None, relations: str | Path | None = "auto",
+                map_margin: float = 20.0, name: str | None = None) -> Dataset:
+    """Read a CARMEN log into a Dataset.
+
+    ``max_range``: the no-return value; by default the largest range in the log (CARMEN logs write
+    no-return as the sensor maximum). ``relations``: a Kuemmerle relations file, ``"auto"`` for
+    ``<log stem>.relations`` beside the log, or None. The map spec spans the odometry plus
+    ``map_margin`` metres at ``resolution``.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise DatasetError(located(path, None, "log file not found"))
+    t, odom, scans = [], [], []
+    geom = None
+    last_odom = None
+    try:
+        fh = _open_text(path)
+        lines = enumerate(fh, 1)
+        for lineno, line in lines:
+            tok = line.split()
+            if not tok or tok[0].startswith("#"):
+                continue
+            tag = tok[0]
+            if tag == "ODOM":
+                if len(tok) < 8:
+                    raise DatasetError(located(f"{path}:{lineno}", "ODOM", f"expected at least 8 fields (ODOM x y theta tv rv accel timestamp ...), got {len(tok)}"))
+                last_odom = _floats(path, lineno, tag, "x y theta", tok[1:4])
+                continue
+            if tag not in LASER_TAGS:
+                continue
+            if tag == "FLASER":
+                n = _count(path, lineno, tag, "num_readings", tok[1])
+                need = n + 11
+                if len(tok) != need:
+                    raise DatasetError(located(f"{path}:{lineno}", "FLASER", f"expected {need} fields for {n} readings, got {len(tok)}"))
+                rr = _floats(path, lineno, tag, "ranges", tok[2:2 + n])
+                pose = _floats(path, lineno, tag, "odom_x odom_y odom_theta", tok[2 + n + 3:2 + n + 6])
+                ts = _floats(path, lineno, tag, "ipc_timestamp", [tok[2 + n + 6]])[0]
+                g = ("FLASER", n, -math.pi / 2, math.pi)
+            else:
+                if len(tok) < 10:
+                    raise DatasetError(located(f"{path}:{lineno}", tag, f"too few fields ({len(tok)})"))
+                hdr = _floats(path, lineno, tag, "laser_type start_angle fov angular_res max_range accuracy remission_mode", tok[1:8])
+                n = _count(path, lineno, tag, "num_readings", tok[8])
+                if len(tok) < 9 + n + 1:
+                    raise DatasetError(located(f"{path}:{lineno}", tag, f"expected {n} readings, line has {len(tok)} fields"))
+                rr = _floats(path, lineno, tag, "ranges", tok[9:9 + n])
+                nrem = _count(path, lineno, tag, "num_remissions", tok[9 + n])
+                k = 10 + n + nrem
+                if tag == "ROBOTLASER1":
+                    need = k + 12 + 3
+                    if len(tok) != need:
+                        raise DatasetError(located(f"{path}:{lineno}", tag, f"expected {need} fields for {n} readings and {nrem} remissions, got {len(tok)}"))
+                    pose = _floats(path, lineno, tag, "robot_x robot_y robot_theta", tok[k + 3:k + 6])
+                    ts = _floats(path, lineno, tag, "timestamp", [tok[k + 12]])[0]
+                else:
+                    need = k + 3
+                    if len(tok) != need:
+                        raise DatasetError(located(f"{path}:{lineno}", tag, f"expected {need} fields for {n} readings and {nrem} remissions, got {len(tok)}"))
+                    if last_odom is None:
+                        raise DatasetError(located(f"{path}:{lineno}", tag, "laser line before any ODOM line: no pose for it"))
+                    pose = list(last_odom)
+                    ts = _floats(path, lineno, tag, "timestamp", [tok[k]])[0]
+                g = (tag, n, hdr[1], hdr[2], hdr[4], hdr[3])
+            if n == 0:
+                raise DatasetError(located(f"{path}:{lineno}", f"{tag} num_readings", "empty scan (0 readings)"))
+            if geom is None:
+                geom = g
+            elif g[:2] != geom[:2]:
+                raise DatasetError(located(f"{path}:{lineno}", tag, f"scan geometry changes mid-log ({g[1]} readings after {geom[1]})"))
+            t.append(ts)
+            odom.append(pose)
+            scans.append(rr)
+    except (OSError, EOFError, gzip.BadGzipFile) as e:
+        raise DatasetError(located(path, None, f"cannot read log ({type(e).__name__}: {e})")) from None
+    if not scans:
+        raise DatasetError(located(path, None, "no laser lines (FLASER, ROBOTLASER1, RAWLASER) in the log"))
+    ranges = np.array(scans, dtype=float)
+    if (ranges < 0).any():
+        k = int(np.argwhere(ranges < 0)[0][0])
+        raise DatasetError(located(path, f"scan {k} ranges", "negative range"))
+    n = geom[1]
+    if geom[0] == "FLASER":
+        angles = np.linspace(-math.pi / 2, math.pi / 2, n)
+        mr = float(ranges.max()) if max_range is None else float(max_range)
+    else:
+        start, fov, angres = geom[2], geom[3], geom[5]
+        angles = start + np.arange(n) * (angres if angres > 0 else fov / max(n - 1, 1))
+        mr = float(geom[4]) if max_range is None else float(max_range)
+        mr = max(mr, float(ranges.max())) if max_range is None else mr
+    ranges = np.minimum(ranges, mr)
+    lidar = LidarSpec(angles=angles, max_range=mr, min_range=0.0, range_sigma=0.01)
+    odom = np.array(odom, float)
+    odom[:, 2] = (odom[:, 2] + math.pi) % (2 * math.pi) - math.pi
+    lo = odom[:, :2].min(axis=0) - map_margin
+    hi = odom[:, :2].max(axis=0) + map_margin
+    shape = (int(math.ceil((hi[1] - lo[1]) / resolution)), int(math.ceil((hi[0] - lo[0]) / resolution)))
+    spec = MapSpec(resolution, (float(lo[0]), float(lo[1])), shape)
+    tt = np.array(t, float)
+    rel = None
+    rel_path = None
+    if relations == "auto":
+        stem = path.name.split(".")[0]
+        cand = path.with_name(stem + ".relations")
+        rel_path = cand if cand.exists() else None
+    elif relations is not None:
+        rel_path = Path(relations)
+    if rel_path is not None:
+        rel = relations_to_frames(read_relations(rel_path), tt, rel_path)
+    nm = name or path.name.split(".")[0]
+    return Dataset(
+        name=nm, t=tt, odom=odom, gt=np.full_like(odom, np.nan), map_spec=spec, ranges=ranges, lidar=lidar,
+        relations=rel, meta={"source": "carmen", "log": str(path), "relations_file": str(rel_path) if rel_path else None,
+                             "laser": geom[0]}, source=str(path),
+    )
+
+
+def read_relations(path) -> np.ndarray:
+    """Kuemmerle relations: rows (t1, t2, x, y, yaw) from lines ``t1 t2 x y z roll pitch yaw``."""
+    path = Path(path)
+    if not path.exists():
+        raise DatasetError(located(path, None, "relations file not found"))
+    rows = []
+    with open(path) as fh:
+        for lineno, line in enumerate(fh, 1):
+            tok = line.split()
+            if not tok or tok[0].startswith("#"):
+                continue
+            if len(tok) != 8:
+                raise DatasetError(located(f"{path}:{lineno}", "relation", f"expected 8 fields (t1 t2 x y z roll pitch yaw), got {len(tok)}"))
+            v = _floats(path, lineno, "relation", "t1 t2 x y z roll pitch yaw", tok)
+            rows.append((v[0], v[1], v[2], v[3], v[7]))
+    if not rows:
+        raise DatasetError(located(path, None, "no relations in file"))
+    return np.array(rows, float)
+
+
+def relations_to_frames(rel: np.ndarray, t: np.ndarray, path=None) -> np.ndarray:
+    """Map relation timestamps to frame indices (exact match to a scan timestamp)."""
+    index = {}
+    for k, ts in enumerate(t):
+        index.setdefault(float(ts), k)
+    out = np.empty((len(rel), 5))
+    for r, (t1, t2, x, y, yaw) in enumerate(rel):
+        i = index.get(float(t1))
+        j = index.get(float(t2))
+        if i is None or j is None:
+            missing = t1 if i is None else t2
+            raise DatasetError(located(path or "relations", f"relation {r + 1}", f"timestamp {missing:.6f} matches no scan of the log"))
+        out[r] = (i, j, x, y, yaw)
+    return out
+
+
+def write_carmen(ds: Dataset, path) -> Path:
+    """Write ODOM + ROBOTLASER1 lines (plain text, or gzip when the name ends in .gz)."""
+    if not ds.has_scans:
+        raise DatasetError(located(ds.source or ds.name, "ranges", "dataset has no scans to write as a CARMEN log"))
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    lid = ds.lidar
+    a = np.asarray(lid.angles)
+    inc = float((a[-1] - a[0]) / (len(a) - 1)) if len(a) > 1 else 0.0
+    fov = float(a[-1] - a[0]) if len(a) > 1 else 0.0
+    opener = gzip.open if path.suffix == ".gz" else open
+    tmp = path.with_name(path.name + ".tmp")
+    with opener(tmp, "wt") as fh:
+        fh.write(f"# fastslam-bench CARMEN export of {ds.name} ({ds.meta.get('source', '')})\n")
+        fh.write("# ODOM x y theta tv rv accel timestamp host logger_timestamp\n")
+        fh.write("# ROBOTLASER1 type start_angle fov angular_res max_range accuracy remission_mode n ranges... 0 "
+                 "laser_x laser_y laser_theta robot_x robot_y robot_theta tv rv fwd_safety side_safety turn_axis timestamp host logger_timestamp\n")
+        for k in range(len(ds)):
+            x, y, th = (repr(float(v)) for v in ds.odom[k])
+            ts = repr(float(ds.t[k]))
+            fh.write(f"ODOM {x} {y} {th} 0 0 0 {ts} fastslam-bench {ts}\n")
+            rr = " ".join(repr(float(v)) for v in ds.ranges[k])
+            fh.write(f"ROBOTLASER1 0 {float(a[0])!r} {fov!r} {inc!r} {lid.max_range!r} 0.01 0 {len(a)} {rr} 0 "
+                     f"{x} {y} {th} {x} {y} {th} 0 0 0 0 0 {ts} fastslam-bench {ts}\n")
+    tmp.replace(path)
+    return path

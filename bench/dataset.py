@@ -1,0 +1,284 @@
+"""The Dataset type: ground truth, sensor geometry and a sequence of frames, as arrays.
+
+File format (``.npz``, written by :meth:`Dataset.save`): one NumPy archive with the arrays below
+plus ``format = "fastslam-bench-dataset"``, ``version`` and a JSON ``meta`` string. See
+``datasets/README.md``.
+
+======================  =================  ==================================================
+array                   shape              meaning
+======================  =================  ==================================================
+t                       (T,)               timestamps (s), file order
+odom                    (T, 3)             odometry pose reading per frame
+gt                      (T, 3)             ground-truth pose (NaN where unknown)
+ranges                  (T, B)             LiDAR ranges (m); >= max_range is no return
+angles                  (B,)               beam angles in the robot frame (rad)
+lidar                   (3,)               max_range, min_range, range_sigma
+sight_ptr               (T + 1,)           frame k's sightings are rows sight_ptr[k]:sight_ptr[k+1]
+sightings               (K, 3)             landmark id, range (m), bearing (rad)
+landmarks               (L, 2)             ground-truth landmark positions (NaN where unknown)
+landmark_sensor         (4,)               max_range, fov, range_sigma, bearing_sigma
+occ                     (rows, cols) bool  ground-truth occupancy (empty when unknown)
+map_spec                (5,)               resolution, origin x, origin y, rows, cols
+alphas                  (4,)               odometry noise parameters of the motion model
+relations               (R, 5)             frame i, frame j, dx, dy, dtheta (real logs)
+======================  =================  ==================================================
+"""
+from __future__ import annotations
+
+import json
+import math
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from algorithms.types import Frame, LandmarkSensorSpec, LidarSpec, MapSpec, Setup
+
+from .errors import DatasetError, located
+
+FORMAT = "fastslam-bench-dataset"
+VERSION = 1
+
+_ARRAYS = ("t", "odom", "gt", "ranges", "angles", "lidar", "sight_ptr", "sightings", "landmarks",
+           "landmark_sensor", "occ", "map_spec", "alphas", "relations")
+
+
+@dataclass
+class Dataset:
+    name: str
+    t: np.ndarray
+    odom: np.ndarray
+    gt: np.ndarray
+    map_spec: MapSpec
+    ranges: np.ndarray | None = None
+    lidar: LidarSpec | None = None
+    sight_ptr: np.ndarray | None = None
+    sightings: np.ndarray | None = None
+    landmarks: np.ndarray | None = None
+    landmark_sensor: LandmarkSensorSpec | None = None
+    occ: np.ndarray | None = None
+    alphas: tuple = (0.005, 0.005, 0.01, 0.01)
+    relations: np.ndarray | None = None
+    meta: dict = field(default_factory=dict)
+    source: str = ""
+
+    def __post_init__(self):
+        self.validate()
+
+    # ------------------------------------------------------------------ basics
+    def __len__(self) -> int:
+        return int(len(self.t))
+
+    @property
+    def has_scans(self) -> bool:
+        return self.ranges is not None and self.lidar is not None
+
+    @property
+    def has_landmarks(self) -> bool:
+        return self.sightings is not None and self.sight_ptr is not None and self.landmark_sensor is not None
+
+    @property
+    def has_ground_truth(self) -> bool:
+        return bool(np.isfinite(self.gt).all())
+
+    def provides(self) -> frozenset:
+        p = {"odometry"}
+        if self.has_scans:
+            p.add("scan")
+        if self.has_landmarks:
+            p.add("landmarks")
+        if self.has_ground_truth:
+            p.add("ground_truth")
+        if self.relations is not None and len(self.relations):
+            p.add("relations")
+        return frozenset(p)
+
+    def validate(self):
+        where = self.source or self.name
+        T = len(self.t)
+        if T == 0:
+            raise DatasetError(located(where, "t", "dataset has no frames"))
+        for name, arr, shape in (("odom", self.odom, (T, 3)), ("gt", self.gt, (T, 3))):
+            if arr.shape != shape:
+                raise DatasetError(located(where, name, f"expected shape {shape}, got {arr.shape}"))
+        if not np.isfinite(self.odom).all():
+            k = int(np.where(~np.isfinite(self.odom).all(axis=1))[0][0])
+            raise DatasetError(located(where, f"odom[{k}]", "odometry must be finite"))
+        if self.ranges is not None:
+            if self.lidar is None:
+                raise DatasetError(located(where, "lidar", "ranges given without sensor geometry"))
+            if self.ranges.ndim != 2 or self.ranges.shape[0] != T:
+                raise DatasetError(located(where, "ranges", f"expected shape ({T}, beams), got {self.ranges.shape}"))
+            if self.ranges.shape[1] == 0:
+                raise DatasetError(located(where, "ranges", "empty scans (0 beams)"))
+            if self.ranges.shape[1] != self.lidar.beams:
+                raise DatasetError(located(where, "ranges", f"{self.ranges.shape[1]} beams but {self.lidar.beams} beam angles"))
+            bad = ~np.isfinite(self.ranges)
+            if bad.any():
+                k, b = (int(v) for v in np.argwhere(bad)[0])
+                raise DatasetError(located(where, f"ranges[{k}][{b}]",
+                                           f"range is {self.ranges[k, b]}; write no-return as max_range ({self.lidar.max_range:g})"))
+            if (self.ranges < 0).any():
+                k, b = (int(v) for v in np.argwhere(self.ranges < 0)[0])
+                raise DatasetError(located(where, f"ranges[{k}][{b}]", "negative range"))
+        if self.sight_ptr is not None:
+            if self.sight_ptr.shape != (T + 1,) or self.sight_ptr[0] != 0 or (np.diff(self.sight_ptr) < 0).any() \
+                    or self.sightings is None or self.sight_ptr[-1] != len(self.sightings):
+                raise DatasetError(located(where, "sight_ptr", "inconsistent with sightings"))
+            if self.sightings.ndim != 2 or self.sightings.shape[1] != 3 or not np.isfinite(self.sightings).all():
+                raise DatasetError(located(where, "sightings", "expected finite rows of (id, range, bearing)"))
+
+    # ------------------------------------------------------------------ frames
+    def frame(self, k: int) -> Frame:
+        sight = None
+        if self.has_landmarks:
+            sight = self.sightings[self.sight_ptr[k]:self.sight_ptr[k + 1]]
+        return Frame(
+            index=k,
+            t=float(self.t[k]),
+            odom=self.odom[k],
+            ranges=self.ranges[k] if self.ranges is not None else None,
+            sightings=sight,
+            gt=self.gt[k] if np.isfinite(self.gt[k]).all() else None,
+        )
+
+    def frames(self):
+        for k in range(len(self)):
+            yield self.frame(k)
+
+    def setup(self) -> Setup:
+        initial = self.gt[0] if np.isfinite(self.gt[0]).all() else self.odom[0]
+        n_lm = 0
+        if self.landmarks is not None and len(self.landmarks):
+            n_lm = len(self.landmarks)
+        if self.has_landmarks and len(self.sightings):
+            n_lm = max(n_lm, int(self.sightings[:, 0].max()) + 1)
+        return Setup(
+            initial_pose=np.array(initial, float),
+            map_spec=self.map_spec,
+            lidar=self.lidar if self.has_scans else None,
+            landmark_sensor=self.landmark_sensor if self.has_landmarks else None,
+            motion_alphas=tuple(float(a) for a in self.alphas),
+            provides=self.provides(),
+            n_landmarks=n_lm,
+        )
+
+    def truncated(self, n: int) -> "Dataset":
+        """The first n frames (for quick runs and tests)."""
+        n = max(1, min(n, len(self)))
+        sp = sg = None
+        if self.sight_ptr is not None:
+            sp = self.sight_ptr[: n + 1].copy()
+            sg = self.sightings[: sp[-1]].copy()
+        rel = None
+        if self.relations is not None:
+            keep = (self.relations[:, 0] < n) & (self.relations[:, 1] < n)
+            rel = self.relations[keep]
+        return Dataset(
+            name=self.name, t=self.t[:n], odom=self.odom[:n], gt=self.gt[:n], map_spec=self.map_spec,
+            ranges=None if self.ranges is None else self.ranges[:n], lidar=self.lidar, sight_ptr=sp,
+            sightings=sg, landmarks=self.landmarks, landmark_sensor=self.landmark_sensor, occ=self.occ,
+            alphas=self.alphas, relations=rel, meta={**self.meta, "truncated": n}, source=self.source,
+        )
+
+    # ------------------------------------------------------------------ summary
+    def summary(self) -> dict:
+        xy = self.gt[:, :2] if self.has_ground_truth else self.odom[:, :2]
+        path = float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum()) if len(xy) > 1 else 0.0
+        d = {
+            "name": self.name,
+            "source": self.source or self.meta.get("source", ""),
+            "frames": len(self),
+            "scans": int(len(self)) if self.has_scans else 0,
+            "beams": self.lidar.beams if self.has_scans else 0,
+            "fov_deg": round(math.degrees(self.lidar.fov), 3) if self.has_scans else 0.0,
+            "max_range_m": self.lidar.max_range if self.has_scans else None,
+            "duration_s": round(float(self.t.max() - self.t.min()), 3),
+            "path_length_m": round(path, 3),
+            "path_length_from": "ground truth" if self.has_ground_truth else "odometry",
+            "landmarks": int(len(self.landmarks)) if self.landmarks is not None else 0,
+            "sightings": int(len(self.sightings)) if self.sightings is not None else 0,
+            "ground_truth": "poses" if self.has_ground_truth else ("relations" if self.relations is not None else "none"),
+            "relations": int(len(self.relations)) if self.relations is not None else 0,
+            "map": f"{self.map_spec.shape[1]} x {self.map_spec.shape[0]} cells at {self.map_spec.resolution:g} m",
+        }
+        for k in ("scene", "sensor", "noise", "seed"):
+            if k in self.meta:
+                d[k] = self.meta[k]
+        return d
+
+    # ------------------------------------------------------------------ I/O
+    def save(self, path) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        ms = self.map_spec
+        arrays = {
+            "format": np.array(FORMAT),
+            "version": np.array(VERSION),
+            "name": np.array(self.name),
+            "meta": np.array(json.dumps(self.meta)),
+            "t": self.t, "odom": self.odom, "gt": self.gt,
+            "map_spec": np.array([ms.resolution, ms.origin[0], ms.origin[1], ms.shape[0], ms.shape[1]], float),
+            "alphas": np.array(self.alphas, float),
+        }
+        if self.has_scans:
+            arrays["ranges"] = self.ranges
+            arrays["angles"] = np.asarray(self.lidar.angles, float)
+            arrays["lidar"] = np.array([self.lidar.max_range, self.lidar.min_range, self.lidar.range_sigma])
+        if self.has_landmarks:
+            ls = self.landmark_sensor
+            arrays["sight_ptr"] = self.sight_ptr
+            arrays["sightings"] = self.sightings
+            arrays["landmark_sensor"] = np.array([ls.max_range, ls.fov, ls.range_sigma, ls.bearing_sigma])
+        if self.landmarks is not None:
+            arrays["landmarks"] = self.landmarks
+        if self.occ is not None:
+            arrays["occ"] = self.occ
+        if self.relations is not None:
+            arrays["relations"] = self.relations
+        tmp = path.with_name(path.name + ".tmp")
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
+        tmp.replace(path)
+        return path
+
+    @classmethod
+    def load(cls, path) -> "Dataset":
+        path = Path(path)
+        if not path.exists():
+            raise DatasetError(located(path, None, "dataset file not found"))
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                files = set(z.files)
+                if "format" not in files or str(z["format"]) != FORMAT:
+                    raise DatasetError(located(path, "format", f"not a fastslam-bench dataset (expected format {FORMAT!r})"))
+                version = int(z["version"])
+                if version > VERSION:
+                    raise DatasetError(located(path, "version", f"written by a newer fastslam-bench (version {version} > {VERSION})"))
+                a = {k: z[k] for k in _ARRAYS if k in files}
+                name = str(z["name"])
+                meta = json.loads(str(z["meta"]))
+        except DatasetError:
+            raise
+        except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as e:
+            raise DatasetError(located(path, None, f"damaged or truncated dataset file ({type(e).__name__}: {e})")) from None
+        for req in ("t", "odom", "gt", "map_spec"):
+            if req not in a:
+                raise DatasetError(located(path, req, "missing array"))
+        m = a["map_spec"]
+        spec = MapSpec(float(m[0]), (float(m[1]), float(m[2])), (int(m[3]), int(m[4])))
+        lidar = None
+        if "ranges" in a:
+            lv = a["lidar"]
+            lidar = LidarSpec(angles=a["angles"], max_range=float(lv[0]), min_range=float(lv[1]), range_sigma=float(lv[2]))
+        ls = None
+        if "landmark_sensor" in a:
+            v = a["landmark_sensor"]
+            ls = LandmarkSensorSpec(float(v[0]), float(v[1]), float(v[2]), float(v[3]))
+        return cls(
+            name=name, t=a["t"], odom=a["odom"], gt=a["gt"], map_spec=spec, ranges=a.get("ranges"), lidar=lidar,
+            sight_ptr=a.get("sight_ptr"), sightings=a.get("sightings"), landmarks=a.get("landmarks"),
+            landmark_sensor=ls, occ=a.get("occ"), alphas=tuple(a.get("alphas", (0.005, 0.005, 0.01, 0.01))),
+            relations=a.get("relations"), meta=meta, source=str(path),
+        )

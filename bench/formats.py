@@ -1,0 +1,111 @@
+"""Trajectory and map files: TUM trajectories (read by evo) and ROS map_server PGM + YAML maps."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from algorithms.types import MapSpec
+
+from .errors import DatasetError, located
+
+
+def write_tum(path, t, poses) -> Path:
+    """Write ``t x y z qx qy qz qw`` lines for planar poses (N, 3) (yaw about z)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    poses = np.asarray(poses, float)
+    half = poses[:, 2] / 2.0
+    z = np.zeros(len(poses))
+    data = np.column_stack([np.asarray(t, float), poses[:, 0], poses[:, 1], z, z, z, np.sin(half), np.cos(half)])
+    tmp = path.with_name(path.name + ".tmp")
+    np.savetxt(tmp, data, fmt="%.9f", header="timestamp x y z qx qy qz qw", comments="# ")
+    tmp.replace(path)
+    return path
+
+
+def read_tum(path) -> tuple[np.ndarray, np.ndarray]:
+    """Read a TUM file: (t (N,), planar poses (N, 3)); yaw from the quaternion."""
+    path = Path(path)
+    if not path.exists():
+        raise DatasetError(located(path, None, "trajectory file not found"))
+    rows = []
+    with open(path) as fh:
+        for lineno, line in enumerate(fh, 1):
+            s = line.strip()
+            if not s or s.startswith("#"):
+                continue
+            tok = s.replace(",", " ").split()
+            if len(tok) != 8:
+                raise DatasetError(located(f"{path}:{lineno}", "TUM line", f"expected 8 numbers 't x y z qx qy qz qw', got {len(tok)}: {s[:60]!r}"))
+            try:
+                v = [float(x) for x in tok]
+            except ValueError:
+                raise DatasetError(located(f"{path}:{lineno}", "TUM line", f"not a number in {s[:60]!r}")) from None
+            if not all(math.isfinite(x) for x in v):
+                raise DatasetError(located(f"{path}:{lineno}", "TUM line", "value is not finite"))
+            rows.append(v)
+    if not rows:
+        raise DatasetError(located(path, None, "no poses in trajectory file"))
+    a = np.array(rows)
+    qx, qy, qz, qw = a[:, 4], a[:, 5], a[:, 6], a[:, 7]
+    yaw = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+    return a[:, 0], np.column_stack([a[:, 1], a[:, 2], yaw])
+
+
+def write_map(stem, prob: np.ndarray, spec: MapSpec, occupied_thresh=0.65, free_thresh=0.196) -> tuple[Path, Path]:
+    """Write ``stem.pgm`` + ``stem.yaml`` (ROS map_server). ``prob``: occupancy probability
+    (rows, cols), row 0 = bottom, NaN = unknown."""
+    stem = Path(stem)
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    p = np.asarray(prob, float)
+    img = np.full(p.shape, 205, dtype=np.uint8)  # unknown
+    known = np.isfinite(p)
+    img[known] = np.clip(np.round((1.0 - p[known]) * 254), 0, 254).astype(np.uint8)
+    img = img[::-1]  # image top row = largest y
+    pgm = stem.with_suffix(".pgm")
+    with open(pgm, "wb") as fh:
+        fh.write(f"P5\n# fastslam-bench map\n{img.shape[1]} {img.shape[0]}\n255\n".encode())
+        fh.write(np.ascontiguousarray(img).tobytes())
+    yml = stem.with_suffix(".yaml")
+    yml.write_text(
+        f"image: {pgm.name}\nmode: trinary\nresolution: {spec.resolution}\n"
+        f"origin: [{spec.origin[0]}, {spec.origin[1]}, 0.0]\nnegate: 0\n"
+        f"occupied_thresh: {occupied_thresh}\nfree_thresh: {free_thresh}\n"
+    )
+    return pgm, yml
+
+
+def read_map(yaml_path) -> tuple[np.ndarray, MapSpec]:
+    """Read a map_server map: (occupancy probability (rows, cols) row 0 = bottom, NaN unknown; spec)."""
+    yaml_path = Path(yaml_path)
+    if not yaml_path.exists():
+        raise DatasetError(located(yaml_path, None, "map file not found"))
+    meta = {}
+    for lineno, line in enumerate(yaml_path.read_text().splitlines(), 1):
+        if ":" in line and not line.strip().startswith("#"):
+            k, _, v = line.partition(":")
+            meta[k.strip()] = v.strip()
+    for req in ("image", "resolution", "origin"):
+        if req not in meta:
+            raise DatasetError(located(yaml_path, req, "missing key"))
+    try:
+        res = float(meta["resolution"])
+        origin = [float(v) for v in meta["origin"].strip("[]").split(",")]
+    except ValueError:
+        raise DatasetError(located(yaml_path, "resolution/origin", "not numbers")) from None
+    pgm = yaml_path.parent / meta["image"]
+    from PIL import Image
+
+    try:
+        with Image.open(pgm) as im:
+            img = np.asarray(im.convert("L"), dtype=float)[::-1]
+    except Exception as e:
+        raise DatasetError(located(pgm, None, f"cannot read map image: {e}")) from None
+    if int(meta.get("negate", "0")) == 1:
+        img = 255 - img
+    prob = 1.0 - img / 254.0
+    prob[img == 205] = np.nan
+    spec = MapSpec(res, (origin[0], origin[1]), (img.shape[0], img.shape[1]))
+    return np.clip(prob, 0, 1), spec
