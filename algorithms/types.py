@@ -75,12 +75,13 @@ class LidarSpec:
 
     @property
     def fov(self) -> float:
-        """Angular span covered by the beams (rad), including one increment."""
+        """Angular span from the first to the last beam (rad); 2 pi for a full-circle scanner."""
         a = np.asarray(self.angles)
         if len(a) < 2:
             return 0.0
-        inc = (a[-1] - a[0]) / (len(a) - 1)
-        return float(abs(a[-1] - a[0]) + abs(inc))
+        span = float(abs(a[-1] - a[0]))
+        inc = span / (len(a) - 1)
+        return 2 * np.pi if span + inc >= 2 * np.pi - 1e-6 else span
 
 
 @dataclass(frozen=True)

@@ -100,11 +100,11 @@ def read_carmen(path, resolution: float = 0.05, max_range: float | None = None, 
                 nrem = _count(path, lineno, tag, "num_remissions", tok[9 + n])
                 k = 10 + n + nrem
                 if tag == "ROBOTLASER1":
-                    need = k + 12 + 3
+                    need = k + 11 + 3
                     if len(tok) != need:
                         raise DatasetError(located(f"{path}:{lineno}", tag, f"expected {need} fields for {n} readings and {nrem} remissions, got {len(tok)}"))
                     pose = _floats(path, lineno, tag, "robot_x robot_y robot_theta", tok[k + 3:k + 6])
-                    ts = _floats(path, lineno, tag, "timestamp", [tok[k + 12]])[0]
+                    ts = _floats(path, lineno, tag, "timestamp", [tok[k + 11]])[0]
                 else:
                     need = k + 3
                     if len(tok) != need:

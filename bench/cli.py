@@ -1,0 +1,171 @@
+"""The ``fastslam-bench`` command line. Every user-facing error becomes one line on stderr and a
+non-zero exit status; ``FASTSLAM_BENCH_DEBUG=1`` shows tracebacks."""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+from tabulate import tabulate
+
+from .errors import BenchError
+
+
+def _print_table(rows: list[dict], as_json: bool, keys=None):
+    if as_json:
+        print(json.dumps(rows, indent=2, default=str))
+        return
+    if not rows:
+        print("(none)")
+        return
+    keys = keys or list(rows[0])
+    print(tabulate([[r.get(k, "") for k in keys] for r in rows], headers=keys))
+
+
+# ----------------------------------------------------------------------------- scenes and data
+def cmd_scenes(args):
+    from .scene import list_scenes, load_scene
+
+    rows = []
+    for name in list_scenes():
+        s = load_scene(name).summary()
+        rows.append({k: s[k] for k in ("name", "width_m", "height_m", "resolution_m", "steps", "path_length_m", "landmarks", "title")})
+    _print_table(rows, args.json)
+
+
+def cmd_simulate(args):
+    from .simulate import dataset_for, simulate
+
+    ds = simulate(args.scene, seed=args.seed, sensor=args.sensor, noise=args.noise, odom_noise=args.odom_noise) if args.no_cache \
+        else dataset_for(args.scene, seed=args.seed, sensor=args.sensor, noise=args.noise, odom_noise=args.odom_noise)
+    out = args.output or f"{ds.name}-{ds.meta['sensor']}-s{args.seed}.npz"
+    out = Path(out)
+    if out.suffix in (".log", ".gz", ".clf"):
+        from .carmen import write_carmen
+
+        write_carmen(ds, out)
+    else:
+        ds.save(out)
+    print(f"wrote {out}: {len(ds)} frames, {ds.lidar.beams} beams, {len(ds.sightings)} landmark sightings "
+          f"(scene {ds.meta['scene']}, sensor {ds.meta['sensor']}, noise {ds.meta['noise']}, seed {args.seed})")
+
+
+def cmd_info(args):
+    from .sources import open_dataset
+
+    ds = open_dataset(args.dataset, seed=args.seed, sensor=args.sensor, noise=args.noise)
+    s = ds.summary()
+    if args.json:
+        print(json.dumps(s, indent=2, default=str))
+    else:
+        print(tabulate([[k, v] for k, v in s.items()], tablefmt="plain"))
+
+
+def cmd_plot_scenes(args):
+    from .plots import plot_scenes
+
+    out = plot_scenes(args.scenes or ("scene_1", "scene_2", "scene_3"), out=args.output)
+    print(f"wrote {out}")
+
+
+def cmd_export(args):
+    from .carmen import write_carmen
+    from .formats import write_map, write_tum
+    from .sources import open_dataset
+
+    ds = open_dataset(args.dataset, seed=args.seed, sensor=args.sensor, noise=args.noise)
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    written = [write_carmen(ds, out / f"{ds.name}.log")]
+    if ds.has_ground_truth:
+        written.append(write_tum(out / f"{ds.name}.gt.tum", ds.t, ds.gt))
+    written.append(write_tum(out / f"{ds.name}.odom.tum", ds.t, ds.odom))
+    if ds.occ is not None:
+        written += list(write_map(out / f"{ds.name}.gt_map", ds.occ.astype(float), ds.map_spec))
+    for w in written:
+        print(f"wrote {w}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="fastslam-bench", description="Benchmark harness for 2D LiDAR SLAM (FastSLAM, FastSLAM-PSO, FastSLAM-DE and baselines).")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def data_opts(sp):
+        sp.add_argument("--seed", type=int, default=0, help="simulation seed (default 0)")
+        sp.add_argument("--sensor", default=None, help="sensor profile (default: the scene's; see 'fastslam-bench sensors')")
+        sp.add_argument("--noise", default=None, help="noise model NAME[:LEVEL]: none, gaussian, student-t, outliers, dropouts (default gaussian:1)")
+
+    sp = sub.add_parser("scenes", help="list the scenes")
+    sp.add_argument("--json", action="store_true")
+    sp.set_defaults(func=cmd_scenes)
+
+    sp = sub.add_parser("sensors", help="list the sensor profiles and noise models")
+    sp.add_argument("--json", action="store_true")
+    sp.set_defaults(func=cmd_sensors)
+
+    sp = sub.add_parser("simulate", help="simulate a dataset from a scene")
+    sp.add_argument("scene", help="scene name or path to a scene .toml")
+    data_opts(sp)
+    sp.add_argument("--odom-noise", type=float, default=1.0, help="scale of the odometry noise (0 = exact odometry)")
+    sp.add_argument("--no-cache", action="store_true", help="do not read or write datasets/cache")
+    sp.add_argument("-o", "--output", help="output file: .npz dataset (default) or .log / .log.gz CARMEN log")
+    sp.set_defaults(func=cmd_simulate)
+
+    sp = sub.add_parser("info", help="summarise a dataset (scene name, .npz file or CARMEN log)")
+    sp.add_argument("dataset")
+    data_opts(sp)
+    sp.add_argument("--json", action="store_true")
+    sp.set_defaults(func=cmd_info)
+
+    sp = sub.add_parser("export", help="write a dataset as a CARMEN log, TUM trajectories and a PGM+YAML map")
+    sp.add_argument("dataset")
+    data_opts(sp)
+    sp.add_argument("-o", "--output", default="export", help="output folder")
+    sp.set_defaults(func=cmd_export)
+
+    sp = sub.add_parser("plot-scenes", help="render the scenes side by side (the paper's Figure 1)")
+    sp.add_argument("scenes", nargs="*", help="scene names (default: scene_1 scene_2 scene_3)")
+    sp.add_argument("-o", "--output", default="reports/figures/fig1_scenes.png")
+    sp.set_defaults(func=cmd_plot_scenes)
+
+    for extra in _EXTRA_PARSERS:
+        extra(sub)
+    return p
+
+
+def cmd_sensors(args):
+    from .sensors import NOISE_KINDS, PROFILES
+
+    rows = [{"profile": p.name, "beams": p.beams, "fov_deg": p.fov_deg, "max_range": p.max_range,
+             "sigma": p.range_sigma, "units": "px (x scene resolution)" if p.in_pixels else "m", "description": p.description}
+            for p in PROFILES.values()]
+    if args.json:
+        print(json.dumps({"profiles": rows, "noise_models": {k: v for k, v in NOISE_KINDS.items()}}, indent=2))
+        return
+    _print_table(rows, False)
+    print("\nnoise models (NAME[:LEVEL], default level): " + ", ".join(f"{k}" + (f" ({v:g})" if v is not None else "") for k, v in NOISE_KINDS.items()))
+
+
+_EXTRA_PARSERS = []
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        rc = args.func(args)
+        return int(rc or 0)
+    except BenchError as e:
+        if os.environ.get("FASTSLAM_BENCH_DEBUG"):
+            raise
+        print(f"fastslam-bench: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("fastslam-bench: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

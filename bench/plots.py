@@ -1,0 +1,61 @@
+"""Figures drawn with matplotlib (Agg backend: no display needed)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .scene import Scene, load_scene  # noqa: E402
+
+OBSTACLE_GRAY = 0.55
+
+
+def draw_occupancy(ax, occ: np.ndarray, spec, prob: bool = False):
+    """Obstacles gray, free space white (or a probability grid, NaN = unknown light gray)."""
+    x0, y0, x1, y1 = spec.bounds
+    if prob:
+        img = 1.0 - np.where(np.isfinite(occ), occ, 0.5)
+        ax.imshow(img, origin="lower", extent=(x0, x1, y0, y1), cmap="gray", vmin=0, vmax=1, interpolation="nearest")
+    else:
+        img = np.where(occ, OBSTACLE_GRAY, 1.0)
+        ax.imshow(img, origin="lower", extent=(x0, x1, y0, y1), cmap="gray", vmin=0, vmax=1, interpolation="nearest")
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+
+
+def plot_scene_axes(ax, scene: Scene):
+    draw_occupancy(ax, scene.occ, scene.map_spec)
+    gt = scene.ground_truth()
+    ax.plot(gt[:, 0], gt[:, 1], "-", color="tab:blue", lw=1.5, label="route")
+    ax.plot(gt[0, 0], gt[0, 1], "o", color="tab:green", ms=6, label="start")
+    ax.annotate("", xy=(gt[0, 0] + np.cos(gt[0, 2]), gt[0, 1] + np.sin(gt[0, 2])), xytext=(gt[0, 0], gt[0, 1]),
+                arrowprops=dict(arrowstyle="->", color="tab:green"))
+    if len(scene.landmarks):
+        ax.plot(scene.landmarks[:, 0], scene.landmarks[:, 1], "*", color="tab:red", ms=7, label="landmarks")
+    ax.set_title(f"{scene.title}\n{scene.map_spec.width:g} m x {scene.map_spec.height:g} m, {scene.steps} steps",
+                 fontsize=9)
+
+
+def plot_scenes(names=("scene_1", "scene_2", "scene_3"), out="reports/figures/fig1_scenes.png") -> Path:
+    """The paper's Figure 1: the scenes side by side with route and landmarks."""
+    scenes = [n if isinstance(n, Scene) else load_scene(n) for n in names]
+    widths = [max(s.map_spec.width / s.map_spec.height, 0.8) for s in scenes]
+    fig, axes = plt.subplots(1, len(scenes), figsize=(min(4.0 * sum(widths), 20), 4.2),
+                             gridspec_kw={"width_ratios": widths}, squeeze=False)
+    for ax, s in zip(axes[0], scenes):
+        plot_scene_axes(ax, s)
+    axes[0][0].legend(loc="upper left", fontsize=7, framealpha=0.9)
+    fig.suptitle("Figure 1: simulation scenes (obstacles gray, free space white)", fontsize=10)
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=130)
+    plt.close(fig)
+    return out

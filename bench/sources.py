@@ -1,0 +1,38 @@
+"""Open any dataset reference: a scene name or file (simulated, cached), a dataset ``.npz`` file or
+a CARMEN log (``.log``, ``.clf``, optionally ``.gz``)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from .carmen import read_carmen
+from .dataset import Dataset
+from .errors import DatasetError
+from .scene import is_scene_ref, list_scenes
+from .simulate import dataset_for
+
+LOG_SUFFIXES = (".log", ".clf", ".carmen")
+
+
+def is_log(path: Path) -> bool:
+    name = path.name.lower()
+    if name.endswith(".gz"):
+        name = name[:-3]
+    return name.endswith(LOG_SUFFIXES)
+
+
+def open_dataset(ref, seed: int = 0, sensor: str | None = None, noise: str | None = None, odom_noise: float = 1.0,
+                 resolution: float = 0.05, max_frames: int | None = None) -> Dataset:
+    p = Path(str(ref))
+    if p.suffix == ".npz":
+        ds = Dataset.load(p)
+    elif is_log(p):
+        ds = read_carmen(p, resolution=resolution)
+    elif is_scene_ref(ref):
+        ds = dataset_for(ref, seed=seed, sensor=sensor, noise=noise, odom_noise=odom_noise)
+    elif p.exists():
+        raise DatasetError(f"{p}: cannot tell the format: expected a scene .toml, a dataset .npz or a CARMEN log (.log/.clf[.gz])")
+    else:
+        raise DatasetError(f"{ref}: no such scene, dataset file or log (scenes: {', '.join(list_scenes())})")
+    if max_frames is not None:
+        ds = ds.truncated(int(max_frames))
+    return ds

@@ -1,0 +1,119 @@
+import gzip
+
+import numpy as np
+import pytest
+
+from bench.carmen import read_carmen, read_relations, write_carmen
+from bench.dataset import Dataset
+from bench.errors import DatasetError
+from bench.formats import read_map, read_tum, write_map, write_tum
+from bench.simulate import simulate
+
+
+def test_carmen_reader_counts_on_the_real_logs(shared_data):
+    intel = read_carmen(shared_data / "real" / "intel.raw.log.gz")
+    aces = read_carmen(shared_data / "real" / "aces.raw.log.gz")
+    assert len(intel) == 13631 and intel.lidar.beams == 180
+    assert len(aces) == 7374 and aces.lidar.beams == 180
+    assert intel.lidar.max_range == pytest.approx(81.83)
+    assert aces.lidar.max_range == pytest.approx(50.0)
+    assert intel.lidar.angles[1] - intel.lidar.angles[0] == pytest.approx(0.017551, abs=1e-6)
+    # relations found beside the logs and mapped onto scan indices
+    assert len(intel.relations) == 2984 and len(aces.relations) == 1279
+    i, j = intel.relations[0, :2].astype(int)
+    assert intel.t[i] == pytest.approx(976052905.167303) and intel.t[j] == pytest.approx(976052911.885496)
+    # file order is kept although timestamps go backwards in places
+    assert (np.diff(intel.t) < 0).sum() > 100
+
+
+def test_relations_reader(shared_data):
+    rel = read_relations(shared_data / "real" / "aces.relations")
+    assert rel.shape == (1279, 5)
+
+
+def test_npz_round_trip_keeps_every_number(tmp_path):
+    ds = simulate("scene_3", seed=3, sensor="lidar-2d", noise="student-t:1")
+    path = ds.save(tmp_path / "d.npz")
+    back = Dataset.load(path)
+    for name in ("t", "odom", "gt", "ranges", "sight_ptr", "sightings", "landmarks", "occ"):
+        assert np.array_equal(getattr(ds, name), getattr(back, name)), name
+    assert np.array_equal(ds.lidar.angles, back.lidar.angles)
+    assert back.lidar.max_range == ds.lidar.max_range
+    assert back.landmark_sensor == ds.landmark_sensor
+    assert back.map_spec == ds.map_spec and back.meta == ds.meta
+
+
+def test_carmen_export_round_trip(tmp_path):
+    ds = simulate("scene_1", seed=1, sensor="sick-lms200").truncated(40)
+    p = write_carmen(ds, tmp_path / "s1.log.gz")
+    back = read_carmen(p, relations=None)
+    assert len(back) == len(ds)
+    assert np.array_equal(back.ranges, ds.ranges)
+    assert np.array_equal(back.odom, ds.odom)
+    assert np.array_equal(back.t, ds.t)
+    assert np.allclose(back.lidar.angles, ds.lidar.angles, atol=1e-12)
+
+
+def test_tum_and_map_round_trip(tmp_path):
+    ds = simulate("scene_1", seed=0)
+    write_tum(tmp_path / "gt.tum", ds.t, ds.gt)
+    t, poses = read_tum(tmp_path / "gt.tum")
+    assert np.allclose(t, ds.t) and np.allclose(poses[:, :2], ds.gt[:, :2], atol=1e-9)
+    assert np.allclose(np.angle(np.exp(1j * (poses[:, 2] - ds.gt[:, 2]))), 0, atol=1e-8)
+    prob = ds.occ.astype(float)
+    prob[:5, :5] = np.nan
+    write_map(tmp_path / "m", prob, ds.map_spec)
+    back, spec = read_map(tmp_path / "m.yaml")
+    assert spec == ds.map_spec
+    assert np.isnan(back[:5, :5]).all()
+    k = np.isfinite(prob)
+    assert np.array_equal(back[k] > 0.5, prob[k] > 0.5)
+
+
+def test_evo_reads_our_tum_files(tmp_path):
+    from evo.tools import file_interface
+
+    ds = simulate("scene_1", seed=0)
+    write_tum(tmp_path / "gt.tum", ds.t, ds.gt)
+    traj = file_interface.read_tum_trajectory_file(str(tmp_path / "gt.tum"))
+    assert traj.num_poses == len(ds)
+    assert np.allclose(traj.positions_xyz[:, :2], ds.gt[:, :2])
+
+
+def test_truncated_dataset_file_is_a_clear_error(tmp_path):
+    ds = simulate("scene_1", seed=0)
+    p = ds.save(tmp_path / "d.npz")
+    data = p.read_bytes()
+    (tmp_path / "cut.npz").write_bytes(data[: len(data) // 2])
+    with pytest.raises(DatasetError, match="cut.npz.*(damaged|truncated)"):
+        Dataset.load(tmp_path / "cut.npz")
+    np.savez(tmp_path / "foreign.npz", a=np.zeros(3))
+    with pytest.raises(DatasetError, match="foreign.npz: format"):
+        Dataset.load(tmp_path / "foreign.npz")
+
+
+def test_nan_ranges_and_empty_scans_are_rejected():
+    ds = simulate("scene_1", seed=0).truncated(5)
+    r = ds.ranges.copy()
+    r[2, 3] = np.nan
+    with pytest.raises(DatasetError, match=r"ranges\[2\]\[3\]"):
+        Dataset(name="x", t=ds.t, odom=ds.odom, gt=ds.gt, map_spec=ds.map_spec, ranges=r, lidar=ds.lidar)
+    with pytest.raises(DatasetError, match="empty scans"):
+        Dataset(name="x", t=ds.t, odom=ds.odom, gt=ds.gt, map_spec=ds.map_spec, ranges=np.zeros((5, 0)), lidar=ds.lidar)
+
+
+def test_carmen_bad_lines(tmp_path):
+    p = tmp_path / "bad.log"
+    p.write_text("ODOM 0 0 0 0 0 0 1.0 h 1.0\nFLASER 3 1.0 2.0 0 0 0 0 0 0 2.0 h 2.0\n")
+    with pytest.raises(DatasetError, match=r"bad.log:2: FLASER: expected 14 fields for 3 readings, got 13"):
+        read_carmen(p)
+    p.write_text("FLASER 2 1.0 nan 0 0 0 0 0 0 2.0 h 2.0\n")
+    with pytest.raises(DatasetError, match=r"bad.log:1: FLASER ranges"):
+        read_carmen(p)
+    p.write_text("ODOM 0 0 0 0 0 0 1.0 h 1.0\n")
+    with pytest.raises(DatasetError, match="no laser lines"):
+        read_carmen(p)
+    g = tmp_path / "trunc.log.gz"
+    g.write_bytes(gzip.compress(b"FLASER 2 1.0 2.0 0 0 0 0 0 0 2.0 h 2.0\n" * 100)[:-20])
+    with pytest.raises(DatasetError, match="trunc.log.gz"):
+        read_carmen(g)
