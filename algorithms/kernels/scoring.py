@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit, prange
 
 from .motion import _wrap, decompose, log_motion_density, motion_stds
-from .tilemap import tile_get
+from .tilemap import TILE_MASK, TILE_SHIFT, tile_get
 
 # indices into the model parameter array
 OX, OY, RES, ROWS, COLS, MAXR, MINR, SIGMA, ZHIT, ZRAND, WIN, MODEL, ZSHORT, LSHORT, ZMAX, GAIN = range(16)
@@ -61,9 +61,11 @@ def _cast_tiles(pool, table, p, x, y, c, s, mp):
             return t * res
 
 
-@njit(cache=True)
-def score_one(pool, table, p, x, y, th, ranges, ca, sa, bidx, mp):
-    """(log-likelihood, sum of per-beam probabilities, matched beams, valid beams) of one pose."""
+@njit(cache=True, fastmath=True)
+def score_one(pool, table, p, x, y, th, ranges, ca, sa, bidx, mp, want_log=True):
+    """(log-likelihood, sum of per-beam probabilities, matched beams, valid beams) of one pose.
+
+    With ``want_log`` False the log-likelihood is not computed (returned as 0)."""
     ox, oy, res = mp[OX], mp[OY], mp[RES]
     rows, cols = int(mp[ROWS]), int(mp[COLS])
     max_range, min_range = mp[MAXR], mp[MINR]
@@ -101,37 +103,55 @@ def score_one(pool, table, p, x, y, th, ranges, ca, sa, bidx, mp):
             ci = int(np.floor(fy))
             cj = int(np.floor(fx))
             best = np.inf
-            for di in range(-w, w + 1):
-                for dj in range(-w, w + 1):
-                    if tile_get(pool, table, p, ci + di, cj + dj, rows, cols) > 0:
-                        ddx = cj + dj + 0.5 - fx
-                        ddy = ci + di + 0.5 - fy
-                        d2 = ddx * ddx + ddy * ddy
-                        if d2 < best:
-                            best = d2
+            i0 = ci - w
+            j0 = cj - w
+            if i0 >= 0 and j0 >= 0 and ci + w < rows and cj + w < cols and \
+                    (i0 >> TILE_SHIFT) == ((ci + w) >> TILE_SHIFT) and (j0 >> TILE_SHIFT) == ((cj + w) >> TILE_SHIFT):
+                # fast path: the window lies inside one tile
+                tile = pool[table[p, i0 >> TILE_SHIFT, j0 >> TILE_SHIFT]]
+                li0 = i0 & TILE_MASK
+                lj0 = j0 & TILE_MASK
+                for di in range(2 * w + 1):
+                    ddy = i0 + di + 0.5 - fy
+                    for dj in range(2 * w + 1):
+                        if tile[li0 + di, lj0 + dj] > 0:
+                            ddx = j0 + dj + 0.5 - fx
+                            d2 = ddx * ddx + ddy * ddy
+                            if d2 < best:
+                                best = d2
+            else:
+                for di in range(-w, w + 1):
+                    for dj in range(-w, w + 1):
+                        if tile_get(pool, table, p, ci + di, cj + dj, rows, cols) > 0:
+                            ddx = cj + dj + 0.5 - fx
+                            ddy = ci + di + 0.5 - fy
+                            d2 = ddx * ddx + ddy * ddy
+                            if d2 < best:
+                                best = d2
             if best < np.inf:
                 matched += 1
                 d2m = best * res * res
             else:
                 d2m = (w + 1.0) * (w + 1.0) * res * res
             pr = z_hit * np.exp(-d2m * inv2s2) + z_rand
-        ll += np.log(pr)
+        if want_log:
+            ll += np.log(pr)
         sp += pr
     return ll, sp, matched, valid
 
 
 @njit(cache=True, parallel=True)
-def score_poses(pool, table, owners, poses, ranges, ca, sa, bidx, mp):
+def score_poses(pool, table, owners, poses, ranges, ca, sa, bidx, mp, want_log=True):
     """Score M poses (M, 3), pose m in the map of particle ``owners[m]``.
 
-    Returns (loglik (M,), sumprob (M,), matched fraction (M,))."""
+    Returns (loglik (M,) (zeros unless ``want_log``), sumprob (M,), matched fraction (M,))."""
     M = poses.shape[0]
     ll = np.empty(M)
     sp = np.empty(M)
     fr = np.empty(M)
     for m in prange(M):
         a, b, c, v = score_one(pool, table, owners[m], poses[m, 0], poses[m, 1], poses[m, 2],
-                               ranges, ca, sa, bidx, mp)
+                               ranges, ca, sa, bidx, mp, want_log)
         ll[m] = a
         sp[m] = b
         fr[m] = c / v if v > 0 else 0.0
@@ -152,12 +172,14 @@ def _clamp_pose(x, y, lo, hi):
 
 
 @njit(cache=True, parallel=True)
-def scan_match(pool, table, start, ranges, ca, sa, bidx, mp, step_xy, step_th, levels, max_iter,
+def scan_match(pool, table, start, ranges, ca, sa, bidx, coarse_bidx, mp, step_xy, step_th, levels, max_iter,
                lo, hi):
     """Hill-climbing scan matcher (as GMapping's): from each start pose (N, 3) try +-step in x, y
-    and theta in particle p's own map, keep the best, halve the steps ``levels`` times.
+    and theta in particle p's own map, keep the best, halve the steps ``levels`` times. The score
+    is GMapping's: the sum of the beams' likelihoods. The coarse levels score the beams
+    ``coarse_bidx``; the last level scores ``bidx``.
 
-    Returns (matched poses (N, 3), log-likelihood (N,), matched-beam fraction (N,))."""
+    Returns (matched poses (N, 3), score (N,), matched-beam fraction (N,))."""
     N = start.shape[0]
     out = np.empty_like(start)
     best_ll = np.empty(N)
@@ -166,10 +188,13 @@ def scan_match(pool, table, start, ranges, ca, sa, bidx, mp, step_xy, step_th, l
         bx = start[p, 0]
         by = start[p, 1]
         bt = start[p, 2]
-        bl, _, bm, bv = score_one(pool, table, p, bx, by, bt, ranges, ca, sa, bidx, mp)
         sxy = step_xy
         sth = step_th
-        for _lvl in range(levels):
+        bl, bm, bv = -np.inf, 0, 0
+        for lvl in range(levels):
+            use = bidx if lvl == levels - 1 else coarse_bidx
+            if lvl == 0 or lvl == levels - 1:
+                _, bl, bm, bv = score_one(pool, table, p, bx, by, bt, ranges, ca, sa, use, mp, False)
             for _it in range(max_iter):
                 improved = False
                 cx, cy, ct = bx, by, bt
@@ -188,7 +213,7 @@ def scan_match(pool, table, start, ranges, ca, sa, bidx, mp, step_xy, step_th, l
                     else:
                         t = _wrap(t - sth)
                     x, y = _clamp_pose(x, y, lo, hi)
-                    l, _, m, v = score_one(pool, table, p, x, y, t, ranges, ca, sa, bidx, mp)
+                    _, l, m, v = score_one(pool, table, p, x, y, t, ranges, ca, sa, use, mp, False)
                     if l > bl:
                         bl, bm, bv = l, m, v
                         bx, by, bt = x, y, t

@@ -98,20 +98,23 @@ def mark_cow(table, refcnt, poses, ranges, ca, sa, ox, oy, res, rows, cols, max_
              usable_range, min_range, need):
     """Set need[p, ti, tj] where particle p's scan touches a tile it does not own alone.
 
-    Returns the count of such tiles per particle."""
+    The beams are traced at tile resolution (a tile is crossed by a segment exactly when one of
+    its cells is), so this costs a sixteenth of the cell traversal. Returns the count per particle.
+    """
     N = poses.shape[0]
     B = ranges.shape[0]
+    TY = table.shape[1]
+    TX = table.shape[2]
+    tres = res * TILE
     counts = np.zeros(N, dtype=np.int64)
-    cap = int(2.0 * max(usable_range, 1e-9) / res) + 8
+    cap = int(2.0 * max(usable_range, 1e-9) / tres) + 8
     for p in prange(N):
         bi = np.empty(cap, dtype=np.int64)
         bj = np.empty(cap, dtype=np.int64)
-        x = poses[p, 0]
-        y = poses[p, 1]
         c = np.cos(poses[p, 2])
         s = np.sin(poses[p, 2])
-        px = (x - ox) / res
-        py = (y - oy) / res
+        px = (poses[p, 0] - ox) / tres
+        py = (poses[p, 1] - oy) / tres
         cnt = 0
         for b in range(B):
             r = ranges[b]
@@ -120,14 +123,12 @@ def mark_cow(table, refcnt, poses, ranges, ca, sa, ox, oy, res, rows, cols, max_
             length, hit = _beam_length(r, max_range, usable_range)
             bc = c * ca[b] - s * sa[b]
             bs = s * ca[b] + c * sa[b]
-            n = trace_beam(px, py, bc, bs, length / res, bi, bj)
+            n = trace_beam(px, py, bc, bs, length / tres, bi, bj)
             for k in range(n):
-                i = bi[k]
-                j = bj[k]
-                if i < 0 or j < 0 or i >= rows or j >= cols:
+                ti = bi[k]
+                tj = bj[k]
+                if ti < 0 or tj < 0 or ti >= TY or tj >= TX:
                     continue
-                ti = i >> TILE_SHIFT
-                tj = j >> TILE_SHIFT
                 if need[p, ti, tj]:
                     continue
                 t = table[p, ti, tj]
@@ -162,15 +163,15 @@ def assign_cow(pool, table, refcnt, need, free_stack, nfree):
 
 
 @njit(cache=True, parallel=True)
-def integrate_scans(pool, table, poses, ranges, ca, sa, ox, oy, res, rows, cols, max_range,
+def integrate_scans(pool, table, refcnt, poses, ranges, ca, sa, ox, oy, res, rows, cols, max_range,
                     usable_range, min_range, l_free, l_occ, l_min, l_max):
-    """Add one scan to each particle's grid at its pose: free cells along beams, the hit cell."""
+    """Add one scan to each particle's grid at its pose: free cells along beams, the hit cell.
+
+    One fused traversal per beam (the same cell sequence as ``trace_beam``), caching the current
+    tile; a tile the particle does not own alone is never written."""
     N = poses.shape[0]
     B = ranges.shape[0]
-    cap = int(2.0 * max(usable_range, 1e-9) / res) + 8
     for p in prange(N):
-        bi = np.empty(cap, dtype=np.int64)
-        bj = np.empty(cap, dtype=np.int64)
         c = np.cos(poses[p, 2])
         s = np.sin(poses[p, 2])
         px = (poses[p, 0] - ox) / res
@@ -180,26 +181,68 @@ def integrate_scans(pool, table, poses, ranges, ca, sa, ox, oy, res, rows, cols,
             if r < min_range:
                 continue
             length, hit = _beam_length(r, max_range, usable_range)
-            bc = c * ca[b] - s * sa[b]
-            bs = s * ca[b] + c * sa[b]
-            n = trace_beam(px, py, bc, bs, length / res, bi, bj)
-            last = n - 1 if hit else n
-            for k in range(n):
-                i = bi[k]
-                j = bj[k]
-                if i < 0 or j < 0 or i >= rows or j >= cols:
-                    continue
-                t = table[p, i >> TILE_SHIFT, j >> TILE_SHIFT]
-                if t == 0:
-                    continue  # cannot happen after assign_cow; never write the shared tile
-                li = i & TILE_MASK
-                lj = j & TILE_MASK
-                v = pool[t, li, lj] + (l_occ if k == last else l_free)
-                if v < l_min:
-                    v = l_min
-                elif v > l_max:
-                    v = l_max
-                pool[t, li, lj] = v
+            dist = length / res
+            ca_ = c * ca[b] - s * sa[b]
+            sa_ = s * ca[b] + c * sa[b]
+            j = int(np.floor(px))
+            i = int(np.floor(py))
+            if ca_ > 0.0:
+                step_j = 1
+                tmx = (j + 1 - px) / ca_
+                tdx = 1.0 / ca_
+            elif ca_ < 0.0:
+                step_j = -1
+                tmx = (px - j) / (-ca_)
+                tdx = -1.0 / ca_
+            else:
+                step_j = 0
+                tmx = np.inf
+                tdx = np.inf
+            if sa_ > 0.0:
+                step_i = 1
+                tmy = (i + 1 - py) / sa_
+                tdy = 1.0 / sa_
+            elif sa_ < 0.0:
+                step_i = -1
+                tmy = (py - i) / (-sa_)
+                tdy = -1.0 / sa_
+            else:
+                step_i = 0
+                tmy = np.inf
+                tdy = np.inf
+            cti = -1
+            ctj = -1
+            t = 0
+            ok = False
+            while True:
+                # is this the last cell of the beam?
+                nxt = tmx if tmx < tmy else tmy
+                last = nxt > dist
+                if i >= 0 and j >= 0 and i < rows and j < cols:
+                    ti = i >> TILE_SHIFT
+                    tj = j >> TILE_SHIFT
+                    if ti != cti or tj != ctj:
+                        cti = ti
+                        ctj = tj
+                        t = table[p, ti, tj]
+                        ok = t != 0 and refcnt[t] == 1
+                    if ok:
+                        li = i & TILE_MASK
+                        lj = j & TILE_MASK
+                        v = pool[t, li, lj] + (l_occ if (last and hit) else l_free)
+                        if v < l_min:
+                            v = l_min
+                        elif v > l_max:
+                            v = l_max
+                        pool[t, li, lj] = v
+                if last:
+                    break
+                if tmx < tmy:
+                    j += step_j
+                    tmx += tdx
+                else:
+                    i += step_i
+                    tmy += tdy
 
 
 @njit(cache=True)

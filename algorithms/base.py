@@ -1,0 +1,54 @@
+"""The Estimator interface.
+
+``reset(setup, rng)`` once, then ``step(frame) -> pose`` per frame, then ``map()``. An estimator
+declares what it ``needs`` from a dataset (``scan``, ``landmarks``, ``odometry``); the harness
+skips, with a stated reason, a dataset that lacks it. After each step ``diagnostics`` holds that
+step's numbers (for particle filters: effective sample size, distinct particles, ...).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .types import Frame, MapSpec, Setup
+
+
+@dataclass
+class MapEstimate:
+    """What an estimator knows of the world: an occupancy grid and/or a landmark map."""
+
+    prob: np.ndarray | None = None  # (rows, cols) occupancy probability, NaN = never observed
+    spec: MapSpec | None = None
+    landmarks: np.ndarray | None = None  # (L, 2), NaN rows for landmarks never seen
+    landmark_cov: np.ndarray | None = None  # (L, 2, 2)
+
+
+class Estimator:
+    needs: frozenset = frozenset({"odometry"})
+
+    @dataclass
+    class Config:
+        pass
+
+    def __init__(self, config=None):
+        self.config = config if config is not None else self.Config()
+        self.diagnostics: dict = {}
+
+    def reset(self, setup: Setup, rng: np.random.Generator) -> None:
+        raise NotImplementedError
+
+    def step(self, frame: Frame) -> np.ndarray:
+        raise NotImplementedError
+
+    def map(self) -> MapEstimate | None:
+        return None
+
+    def trajectory(self) -> np.ndarray | None:
+        """The final trajectory estimate (T, 3) where it differs from the per-step estimates
+        (particle filters: the best particle's ancestral path); None to use the step outputs."""
+        return None
+
+    def covariance(self) -> np.ndarray | None:
+        """Pose covariance (3, 3) of the last step, where the estimator has one."""
+        return None

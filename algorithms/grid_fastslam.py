@@ -1,0 +1,282 @@
+"""Grid FastSLAM with scan matching and a Gaussian proposal (the paper's Algorithm 1, after the
+reference code's FastSLAM 2.0 loop and GMapping), with an optional pose-optimiser move.
+
+Per update, for every particle (all batched in numba kernels):
+
+1. sample the odometry motion model from the particle's pose;
+2. (optimiser) move the swarm of predicted poses toward a higher measurement likelihood of the
+   current scan, each in its own map (PSO / DE / none); with ``correct_weights`` multiply each
+   weight by p(moved | prev, u) / p(predicted | prev, u);
+3. refine by hill-climbing scan matching against the particle's own map; when matching fails
+   (too few beams find the map) fall back to the motion-model / moved pose;
+4. draw K samples around the matched pose, weight them by motion x measurement likelihood, fit a
+   Gaussian and draw the new pose from it; the importance weight is the Monte Carlo estimate of
+   p(z | x_{t-1}, u) (FastSLAM 2.0; Grisetti et al. 2007);
+5. normalise, take the best particle as the estimate, integrate the scan into each particle's grid,
+   and resample (low variance) when N_eff < threshold * N.
+
+Updates happen only after ``linear_update`` metres or ``angular_update`` radians of odometry
+travel (0 = every frame, as in the paper's scenes); in between, particles follow the odometry.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .base import Estimator, MapEstimate
+from .kernels import scoring as sc
+from .kernels.motion import log_motion_density_batch, sample_motion
+from .kernels.resample import low_variance
+from .registry import ESTIMATORS, OPTIMISERS
+from .tilemaps import TiledMaps
+from .types import Frame, Setup
+
+
+def _logodds(p):
+    return math.log(p / (1.0 - p))
+
+
+@ESTIMATORS.register("fastslam", "grid FastSLAM 2.0: scan matching, Gaussian proposal, adaptive resampling, best particle")
+class GridFastSLAM(Estimator):
+    needs = frozenset({"scan", "odometry"})
+
+    @dataclass
+    class Config:
+        particles: int = 30
+        optimiser: str = "none"
+        optimiser_params: dict = field(default_factory=dict)
+        fitness: str = "sum"  # the paper's f = sum_k P(z_k | s, map); or "loglik"
+        correct_weights: bool = False
+        model: str = "field"  # likelihood field, or "beam"
+        max_beams: int = 90  # beams used in likelihoods (evenly subsampled); the map uses all
+        sigma: float = 0.0  # likelihood std (m); 0: max(range sigma, map resolution)
+        window: int = 0  # likelihood-field search window (cells); 0: from sigma
+        z_hit: float = 0.95
+        z_rand: float = 0.05
+        z_short: float = 0.05
+        lambda_short: float = 1.5
+        gain: float = 1.0  # exponent on the measurement likelihood in the weights
+        resample_threshold: float = 0.5
+        match: bool = True
+        match_min_fraction: float = 0.3
+        match_step_xy: float = 0.1
+        match_step_theta: float = 0.05
+        match_levels: int = 4
+        match_iterations: int = 5
+        match_coarse_skip: int = 3  # coarse matching levels score every k-th likelihood beam
+        proposal_samples: int = 20
+        proposal_sigma: tuple = (0.0, 0.0, 0.01)  # x, y (m; 0: half a cell), theta (rad)
+        linear_update: float = 0.0
+        angular_update: float = 0.0
+        usable_range: float = 0.0  # 0: the sensor's max range
+        occupy_prob: float = 0.9
+        free_prob: float = 0.35
+        resolution: float = 0.0  # 0: the setup map's resolution
+
+        def validate(self):
+            if self.particles < 1:
+                raise ValueError(f"particles must be >= 1, got {self.particles}")
+            if self.fitness not in ("sum", "loglik"):
+                raise ValueError(f"fitness must be 'sum' or 'loglik', got {self.fitness!r}")
+            if self.model not in ("field", "beam"):
+                raise ValueError(f"model must be 'field' or 'beam', got {self.model!r}")
+            if not 0 <= self.resample_threshold <= 1:
+                raise ValueError("resample_threshold must be in [0, 1]")
+            if self.proposal_samples < 1 or self.max_beams < 1:
+                raise ValueError("proposal_samples and max_beams must be >= 1")
+            if not 0.5 < self.occupy_prob < 1 or not 0 < self.free_prob < 0.5:
+                raise ValueError("need 0.5 < occupy_prob < 1 and 0 < free_prob < 0.5")
+
+    # ------------------------------------------------------------------ setup
+    def reset(self, setup: Setup, rng: np.random.Generator) -> None:
+        c = self.config
+        if setup.lidar is None:
+            raise ValueError("grid FastSLAM needs LiDAR scans")
+        self.rng = rng
+        self.setup = setup
+        self.optimiser = OPTIMISERS.create(c.optimiser, **c.optimiser_params)
+        self.optimiser.check(c.particles)
+        spec = setup.map_spec
+        if c.resolution > 0 and c.resolution != spec.resolution:
+            from .types import MapSpec
+
+            shape = (int(math.ceil(spec.height / c.resolution)), int(math.ceil(spec.width / c.resolution)))
+            spec = MapSpec(c.resolution, spec.origin, shape)
+        self.spec = spec
+        res = spec.resolution
+        lid = setup.lidar
+        self.max_range = float(lid.max_range)
+        self.min_range = float(lid.min_range)
+        self.usable_range = float(c.usable_range) if c.usable_range > 0 else self.max_range
+        ang = np.asarray(lid.angles, float)
+        self.ca, self.sa = np.cos(ang), np.sin(ang)
+        B = len(ang)
+        self.bidx = np.unique(np.linspace(0, B - 1, min(c.max_beams, B)).round().astype(np.int64))
+        self.coarse_bidx = self.bidx[:: max(1, c.match_coarse_skip)].copy()
+        sigma = c.sigma if c.sigma > 0 else max(lid.range_sigma, res)
+        window = c.window if c.window > 0 else int(min(4, max(1, math.ceil(sigma / res - 1e-9))))
+        mp = np.zeros(sc.N_PARAMS)
+        mp[sc.OX], mp[sc.OY] = spec.origin
+        mp[sc.RES] = res
+        mp[sc.ROWS], mp[sc.COLS] = spec.shape
+        mp[sc.MAXR] = min(self.max_range, self.usable_range + 1e-9) if c.usable_range > 0 else self.max_range
+        mp[sc.MINR] = self.min_range
+        mp[sc.SIGMA] = sigma
+        mp[sc.ZHIT], mp[sc.ZRAND] = c.z_hit, c.z_rand
+        mp[sc.WIN] = window
+        mp[sc.MODEL] = sc.MODEL_BEAM if c.model == "beam" else sc.MODEL_FIELD
+        mp[sc.ZSHORT], mp[sc.LSHORT] = c.z_short, c.lambda_short
+        mp[sc.GAIN] = c.gain
+        self.mp = mp
+        ps = np.array(c.proposal_sigma, float)
+        if len(ps) != 3:
+            raise ValueError("proposal_sigma needs 3 numbers (x, y, theta)")
+        ps[:2] = np.where(ps[:2] > 0, ps[:2], 0.5 * res)
+        ps[2] = ps[2] if ps[2] > 0 else 0.01
+        self.prop_sigma = ps
+        x0, y0, x1, y1 = spec.bounds
+        eps = 1e-6
+        self.lo = np.array([x0 + eps, y0 + eps, -math.pi])
+        self.hi = np.array([x1 - eps, y1 - eps, math.pi])
+        self.alphas = np.array(setup.motion_alphas, float)
+        N = c.particles
+        self.maps = TiledMaps(spec, N, _logodds(c.free_prob), _logodds(c.occupy_prob))
+        self.poses = np.tile(np.asarray(setup.initial_pose, float), (N, 1))
+        self.logw = np.zeros(N)
+        self.last_odom = None
+        self.since_update = np.zeros(2)
+        self.hist_poses: list[np.ndarray] = []
+        self.hist_parent: list[np.ndarray] = []
+        self.best = 0
+        self.steps = 0
+        self.updates = 0
+        self.diagnostics = {}
+
+    # ------------------------------------------------------------------ helpers
+    def _fitness(self, ranges):
+        use_sum = self.config.fitness == "sum"
+        maps = self.maps
+
+        def f(poses, owners=None):
+            poses = np.ascontiguousarray(poses, dtype=float)
+            owners = np.arange(len(poses), dtype=np.int64) if owners is None else np.asarray(owners, dtype=np.int64)
+            ll, sp, _ = sc.score_poses(maps.pool, maps.table, owners, poses, ranges, self.ca, self.sa, self.bidx, self.mp,
+                                       not use_sum)
+            return sp if use_sum else ll
+
+        return f
+
+    def _record(self, parent):
+        self.hist_poses.append(self.poses.copy())
+        self.hist_parent.append(parent)
+
+    # ------------------------------------------------------------------ step
+    def step(self, frame: Frame) -> np.ndarray:
+        c = self.config
+        N = c.particles
+        ranges = np.ascontiguousarray(frame.ranges, dtype=float)
+        odom = np.asarray(frame.odom, float)
+        self.steps += 1
+        if self.last_odom is None:  # first frame: every particle gets the same first scan, shared
+            self.last_odom = odom.copy()
+            self.maps.integrate(self.poses[:1], ranges, self.ca, self.sa, self.max_range, self.usable_range,
+                                self.min_range, particles=np.array([0]))
+            self.maps.resample(np.zeros(N, dtype=np.int64))
+            self._record(np.arange(N))
+            self.diagnostics = {"ess": float(N), "ess_frac": 1.0, "distinct": N, "resampled": False, "updated": True}
+            return self.poses[0].copy()
+
+        o0, o1 = self.last_odom, odom
+        self.last_odom = odom.copy()
+        d = o1 - o0
+        self.since_update += (math.hypot(d[0], d[1]), abs(math.remainder(d[2], 2 * math.pi)))
+        if self.since_update[0] < c.linear_update and self.since_update[1] < c.angular_update:
+            self.poses = sample_motion(self.poses, o0, o1, self.alphas, np.zeros((N, 3)))
+            self._record(np.arange(N))
+            self.diagnostics = {"updated": False}
+            return self.poses[self.best].copy()
+        self.since_update[:] = 0
+        self.updates += 1
+        diag = {"updated": True}
+        rng = self.rng
+        prev = self.poses
+        t0 = time.perf_counter()
+        pred = sample_motion(prev, o0, o1, self.alphas, rng.standard_normal((N, 3)))
+        moved = pred
+        if c.optimiser != "none":
+            t1 = time.perf_counter()
+            fit = self._fitness(ranges)
+            res = self.optimiser.optimise(pred, fit, self.lo, self.hi, rng)
+            moved = np.ascontiguousarray(res.poses, dtype=float)
+            diag.update(fit_before_best=float(np.max(res.fitness_before)), fit_before_mean=float(np.mean(res.fitness_before)),
+                        fit_after_best=float(np.max(res.fitness_after)), fit_after_mean=float(np.mean(res.fitness_after)),
+                        opt_evaluations=res.evaluations, t_optimiser=time.perf_counter() - t1)
+            if c.correct_weights:
+                self.logw += log_motion_density_batch(prev, moved, o0, o1, self.alphas) - \
+                    log_motion_density_batch(prev, pred, o0, o1, self.alphas)
+        maps = self.maps
+        if c.match:
+            matched, _, frac = sc.scan_match(maps.pool, maps.table, moved, ranges, self.ca, self.sa, self.bidx,
+                                             self.coarse_bidx, self.mp,
+                                             c.match_step_xy, c.match_step_theta, c.match_levels, c.match_iterations,
+                                             self.lo, self.hi)
+            ok = frac >= c.match_min_fraction
+        else:
+            matched, ok = moved, np.zeros(N, dtype=np.bool_)
+        z_samp = rng.standard_normal((N, c.proposal_samples, 3))
+        z_new = rng.standard_normal((N, 3))
+        new, dlogw, _ = sc.gaussian_proposal(maps.pool, maps.table, prev, matched, ok, moved, z_samp, z_new,
+                                             self.prop_sigma, ranges, self.ca, self.sa, self.bidx, self.mp,
+                                             o0, o1, self.alphas, self.lo, self.hi)
+        self.logw += dlogw
+        self.logw -= self.logw.max()
+        w = np.exp(self.logw)
+        w /= w.sum()
+        ess = 1.0 / float(np.sum(w * w))
+        best = int(np.argmax(w))
+        estimate = new[best].copy()
+        maps.integrate(new, ranges, self.ca, self.sa, self.max_range, self.usable_range, self.min_range)
+        mean = w @ new[:, :2]
+        spread = float(np.sqrt(np.sum(w * np.sum((new[:, :2] - mean) ** 2, axis=1))))
+        resampled = ess < c.resample_threshold * N
+        parent = np.arange(N)
+        if resampled:
+            idx = low_variance(w, float(rng.random()))
+            maps.resample(idx)
+            new = new[idx]
+            self.logw = np.zeros(N)
+            parent = idx
+            best = int(np.argmax(idx == best))
+            distinct = int(len(np.unique(idx)))
+        else:
+            self.logw = np.log(np.maximum(w, 1e-300))
+            distinct = N
+        self.poses = np.ascontiguousarray(new)
+        self.best = best
+        self._record(parent)
+        diag.update(ess=ess, ess_frac=ess / N, distinct=distinct, resampled=bool(resampled), spread=spread,
+                    match_ok=float(np.mean(ok)), map_tiles=maps.tiles_in_use, map_bytes=maps.bytes_in_use,
+                    t_filter=time.perf_counter() - t0)
+        self.diagnostics = diag
+        return estimate
+
+    # ------------------------------------------------------------------ results
+    def trajectory(self) -> np.ndarray:
+        """The best particle's ancestral path (T, 3)."""
+        T = len(self.hist_poses)
+        out = np.empty((T, 3))
+        j = self.best
+        for k in range(T - 1, -1, -1):
+            out[k] = self.hist_poses[k][j]
+            j = int(self.hist_parent[k][j])
+        return out
+
+    def map(self) -> MapEstimate:
+        return MapEstimate(prob=self.maps.probability(self.best), spec=self.spec)
+
+
+ESTIMATORS.add("fastslam-pso", GridFastSLAM, "grid FastSLAM with the paper's PSO move (w=0.5, c1=c2=1.5, 10 iterations) before the update", optimiser="pso")
+ESTIMATORS.add("fastslam-de", GridFastSLAM, "grid FastSLAM with a DE/rand/1/bin move (F=0.5, CR=0.9, 10 iterations) before the update", optimiser="de")
