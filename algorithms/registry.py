@@ -49,10 +49,10 @@ class Entry:
     def make_config(self, **params):
         cfg_cls = getattr(self.cls, "Config", None)
         names = {f.name for f in self.config_fields()}
-        unknown = sorted(set(params) - names)
+        merged = {**self.overrides, **params}
+        unknown = sorted(set(merged) - names)
         if unknown:
             raise RegistryError(f"{self.name}: unknown parameter {unknown[0]!r} (parameters: {', '.join(sorted(names)) or 'none'})")
-        merged = {**self.overrides, **params}
         hints = typing.get_type_hints(cfg_cls) if cfg_cls is not None else {}
         for k, v in list(merged.items()):
             merged[k] = _coerce(self.name, k, v, hints.get(k))

@@ -1,0 +1,321 @@
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from algorithms import ESTIMATORS, OPTIMISERS, Estimator, Registry, RegistryError
+from algorithms.kernels.resample import low_variance
+from algorithms.optimisers import PSO, DifferentialEvolution
+from algorithms.tilemaps import TiledMaps
+from algorithms.types import MapSpec
+from bench.simulate import dataset_for, simulate
+
+
+def run(name, ds, seed=0, **params):
+    est = ESTIMATORS.create(name, **params)
+    est.reset(ds.setup(), np.random.default_rng(seed))
+    poses = np.array([est.step(f) for f in ds.frames()])
+    return est, poses
+
+
+# ----------------------------------------------------------------------------- accuracy
+@pytest.fixture(scope="module")
+def low_noise_scene_1():
+    return simulate("scene_1", seed=11, sensor="lidar-2d", noise="gaussian:0.5")
+
+
+FINAL_BOUND = 0.5  # metres, after 52.6 m of travel; odometry ends about 2 to 5 m off
+
+
+@pytest.mark.parametrize("name", ["fastslam", "fastslam-pso", "fastslam-de"])
+def test_grid_fastslam_variants_beat_odometry_on_scene_1(low_noise_scene_1, name):
+    ds = low_noise_scene_1
+    est, poses = run(name, ds, seed=3, particles=20)
+    err = np.hypot(*(poses[-1, :2] - ds.gt[-1, :2]))
+    odo = np.hypot(*(ds.odom[-1, :2] - ds.gt[-1, :2]))
+    assert odo > 1.0
+    assert err < odo and err < FINAL_BOUND, (err, odo)
+    traj = est.trajectory()
+    assert traj.shape == ds.gt.shape
+    assert np.hypot(*(traj[-1, :2] - ds.gt[-1, :2])) < FINAL_BOUND
+
+
+@pytest.mark.parametrize("name", ["fastslam-landmarks", "fastslam-landmarks-pso", "fastslam-landmarks-de"])
+def test_landmark_fastslam_variants_beat_odometry(name):
+    ds = simulate("scene_1", seed=5, sensor="reference", noise="gaussian:0.5")
+    est, poses = run(name, ds, seed=1, particles=20)
+    err = np.hypot(*(poses[-1, :2] - ds.gt[-1, :2]))
+    odo = np.hypot(*(ds.odom[-1, :2] - ds.gt[-1, :2]))
+    assert err < odo and err < FINAL_BOUND, (err, odo)
+    lm = est.map().landmarks
+    seen = np.isfinite(lm[:, 0])
+    assert seen.sum() >= 10
+    assert np.sqrt(np.mean(np.sum((lm[seen] - ds.landmarks[seen]) ** 2, axis=1))) < 0.5
+
+
+def test_landmark_fastslam_ml_association():
+    ds = simulate("pythonrobotics", seed=2, noise="gaussian:0.5")
+    est, poses = run("fastslam-landmarks", ds, seed=0, particles=20, association="ml", gate=1e-6)
+    err = np.hypot(*(poses[-1, :2] - ds.gt[-1, :2]))
+    assert err < 0.5
+    lm = est.map().landmarks
+    found = lm[np.isfinite(lm[:, 0])]
+    # every true landmark has an estimated one nearby, and no more than a few spurious ones
+    d = np.linalg.norm(ds.landmarks[:, None, :] - found[None, :, :], axis=2)
+    assert np.all(d.min(axis=1) < 0.5)
+    assert len(found) <= len(ds.landmarks) + 2
+
+
+# ----------------------------------------------------------------------------- optimisers
+def sphere_fitness(opt):
+    def f(poses, owners=None):
+        d = poses - opt
+        d[:, 2] = np.angle(np.exp(1j * d[:, 2]))
+        return -np.sum(d * d * np.array([1.0, 1.0, 4.0]), axis=1)
+    return f
+
+
+@pytest.mark.parametrize("cls", [PSO, DifferentialEvolution])
+def test_optimisers_raise_best_and_mean_fitness_within_bounds(cls):
+    rng = np.random.default_rng(0)
+    lo = np.array([0.0, 0.0, -math.pi])
+    hi = np.array([5.0, 3.0, math.pi])
+    opt = np.array([4.5, 2.9, 2.0])
+    f = sphere_fitness(opt)
+    poses = np.column_stack([rng.uniform(0, 5, 40), rng.uniform(0, 3, 40), rng.uniform(-3, 3, 40)])
+    res = cls().optimise(poses, f, lo, hi, rng)
+    assert res.fitness_after.max() > res.fitness_before.max()
+    assert res.fitness_after.mean() > res.fitness_before.mean()
+    assert np.all(res.fitness_after >= res.fitness_before - 1e-12)  # nobody gets worse
+    assert np.allclose(f(res.poses), res.fitness_after)
+    assert np.all(res.poses[:, :2] >= lo[:2]) and np.all(res.poses[:, :2] <= hi[:2])
+    assert np.all(np.abs(res.poses[:, 2]) <= math.pi)
+    # with more iterations the swarm's best approaches the optimum, even with it near the bound
+    res = cls(cls.Config(iterations=60)).optimise(poses, f, lo, hi, rng)
+    assert np.linalg.norm(res.poses[np.argmax(res.fitness_after)] - opt) < 0.1
+
+
+def test_pso_defaults_are_the_papers():
+    c = PSO.Config()
+    assert (c.w, c.c1, c.c2, c.iterations) == (0.5, 1.5, 1.5, 10)
+    d = DifferentialEvolution.Config()
+    assert (d.F, d.CR, d.iterations) == (0.5, 0.9, 10)
+
+
+def test_optimisers_draw_only_from_the_given_rng():
+    poses = np.random.default_rng(1).uniform(0, 3, (20, 3))
+    f = sphere_fitness(np.array([1.0, 1.0, 0.0]))
+    lo, hi = np.array([0, 0, -math.pi]), np.array([3, 3, math.pi])
+    for cls in (PSO, DifferentialEvolution):
+        a = cls().optimise(poses, f, lo, hi, np.random.default_rng(5)).poses
+        b = cls().optimise(poses, f, lo, hi, np.random.default_rng(5)).poses
+        assert np.array_equal(a, b)
+
+
+# ----------------------------------------------------------------------------- resampling
+def test_low_variance_resampling_keeps_count_and_is_proportional():
+    rng = np.random.default_rng(0)
+    w = np.array([0.4, 0.3, 0.15, 0.1, 0.05])
+    counts = np.zeros(5)
+    draws = 4000
+    for _ in range(draws):
+        idx = low_variance(w, rng.random())
+        assert len(idx) == 5
+        counts += np.bincount(idx, minlength=5)
+    expected = w * 5 * draws
+    chi2 = ((counts - expected) ** 2 / expected).sum()
+    assert chi2 < stats.chi2.ppf(0.999, df=4)
+    # low variance: each particle gets floor or ceil of N w copies
+    idx = low_variance(w, 0.37)
+    c = np.bincount(idx, minlength=5)
+    assert np.all((c >= np.floor(5 * w)) & (c <= np.ceil(5 * w)))
+
+
+# ----------------------------------------------------------------------------- map sharing
+def test_tiled_maps_share_tiles_but_never_leak_writes():
+    spec = MapSpec(0.1, (0.0, 0.0), (100, 120))
+    maps = TiledMaps(spec, 4, -0.5, 2.0)
+    ang = np.linspace(-math.pi, math.pi, 90, endpoint=False)
+    ca, sa = np.cos(ang), np.sin(ang)
+    r = np.full(90, 3.0)
+    maps.integrate(np.array([[6.0, 5.0, 0.0]] * 4), r, ca, sa, 10.0, 10.0)
+    maps.resample(np.array([2, 2, 2, 2]))
+    used = maps.tiles_in_use
+    before = [maps.logodds(p) for p in range(4)]
+    assert all(np.array_equal(before[0], b) for b in before)
+    # particle 1 alone sees a new scan from elsewhere
+    maps.integrate(np.array([[3.0, 3.0, 1.0]]), np.full(90, 2.0), ca, sa, 10.0, 10.0, particles=np.array([1]))
+    after = [maps.logodds(p) for p in range(4)]
+    assert not np.array_equal(after[1], before[1])
+    for p in (0, 2, 3):
+        assert np.array_equal(after[p], before[p])
+    assert maps.tiles_in_use > used  # copies only of the touched tiles
+    assert maps.bytes_in_use < maps.dense_bytes()
+    # resampling every particle from particle 1 frees every tile it does not use
+    maps.resample(np.array([1, 1, 1, 1]))
+    t1 = maps.table[1]
+    assert maps.tiles_in_use == len(np.unique(t1[t1 != 0]))
+    assert np.array_equal(maps.logodds(3), after[1])
+
+
+def test_grid_fastslam_particle_maps_are_independent_after_resampling(low_noise_scene_1):
+    ds = low_noise_scene_1.truncated(30)
+    est, _ = run("fastslam", ds, seed=0, particles=8, resample_threshold=1.0)  # resample every step
+    assert est.diagnostics["resampled"]
+    maps = [est.maps.logodds(p) for p in range(8)]
+    shared = est.maps.table[0] == est.maps.table[1]
+    est.maps.integrate(est.poses[:1] + [0.3, 0.2, 0.4], ds.ranges[5], est.ca, est.sa, est.max_range,
+                       est.usable_range, particles=np.array([0]))
+    assert not np.array_equal(est.maps.logodds(0), maps[0])
+    for p in range(1, 8):
+        assert np.array_equal(est.maps.logodds(p), maps[p])
+    assert shared.any()  # resampled siblings share tiles until they write
+
+
+def test_landmark_arrays_are_not_shared_after_resampling():
+    ds = simulate("pythonrobotics", seed=0).truncated(40)
+    est, _ = run("fastslam-landmarks", ds, seed=0, particles=6, resample_threshold=1.0)
+    assert est.diagnostics["resampled"]
+    assert not np.shares_memory(est.mu[0], est.mu[1])
+    before = est.mu.copy()
+    est.mu[0, 0] += 5.0
+    assert np.array_equal(est.mu[1:], before[1:])
+    # and the kernel's in-place update of one particle leaves the others alone
+    from algorithms.kernels.landmarks import update_landmarks
+
+    mu, sig, seen = est.mu.copy(), est.sig.copy(), est.seen.copy()
+    lid = int(np.argmax(seen[0]))
+    sub = np.s_[:1]
+    update_landmarks(est.poses[sub], mu[sub], sig[sub], seen[sub], est.count[sub].copy(), np.array([[lid, 3.0, 0.2]]),
+                     0.01, 0.001, -3.0, False, -10.0)
+    assert np.array_equal(mu[1:], est.mu[1:])
+
+
+# ----------------------------------------------------------------------------- determinism
+@pytest.mark.parametrize("name", ["fastslam-pso", "fastslam-landmarks-de"])
+def test_same_seed_same_trajectory(name):
+    ds = simulate("scene_1", seed=0).truncated(60)
+    _, a = run(name, ds, seed=9, particles=10)
+    _, b = run(name, ds, seed=9, particles=10)
+    _, c = run(name, ds, seed=10, particles=10)
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+# ----------------------------------------------------------------------------- registry
+def test_every_registered_estimator_and_optimiser_runs():
+    import examples.random_search  # noqa: F401  (the README's user example)
+
+    ds = dataset_for("scene_3", seed=0, sensor="sparse").truncated(25)
+    names = ESTIMATORS.names()
+    assert {"fastslam", "fastslam-pso", "fastslam-de", "fastslam-landmarks", "fastslam-landmarks-pso",
+            "fastslam-landmarks-de"} <= set(names)
+    for name in names:
+        entry = ESTIMATORS.get(name)
+        if not entry.cls.needs <= ds.provides():
+            continue
+        params = {"particles": 6} if "particles" in entry.defaults() else {}
+        est, poses = run(name, ds, **params)
+        assert poses.shape == (len(ds), 3) and np.isfinite(poses).all(), name
+    grid_opts = [n for n in OPTIMISERS.names()]
+    assert {"none", "pso", "de", "random-search"} <= set(grid_opts)
+    for opt in grid_opts:
+        est, poses = run("fastslam", ds, particles=6, optimiser=opt)
+        assert np.isfinite(poses).all(), opt
+        if opt != "none":
+            d = est.diagnostics
+            assert d["fit_after_mean"] >= d["fit_before_mean"] - 1e-9, opt
+
+
+def test_user_optimiser_works_through_the_registry():
+    import examples.random_search  # noqa: F401
+
+    ds = dataset_for("scene_1", seed=0, sensor="lidar-2d").truncated(40)
+    est, poses = run("fastslam", ds, particles=8, optimiser="random-search", optimiser_params={"samples": 3})
+    assert est.optimiser.config.samples == 3
+    assert np.hypot(*(poses[-1, :2] - ds.gt[len(ds) - 1, :2])) < 0.5
+
+
+def test_registry_rules():
+    reg = Registry("thing", "fastslam_bench.test_things")
+
+    @reg.register("a", "first")
+    class A(Estimator):
+        @dataclass
+        class Config:
+            k: int = 1
+
+    with pytest.raises(RegistryError, match="already registered"):
+        reg.add("a", A, "again")
+    reg.add("a2", A, "variant", k=2)
+    assert reg.get("a2").defaults() == {"k": 2}
+    assert reg.create("a2").config.k == 2
+    assert reg.create("a", k="5").config.k == 5  # strings from the CLI are coerced
+    with pytest.raises(RegistryError, match="unknown parameter 'kk'"):
+        reg.create("a", kk=3)
+    with pytest.raises(RegistryError, match="expects int"):
+        reg.create("a", k="x")
+    with pytest.raises(RegistryError, match="unknown thing 'b'"):
+        reg.get("b")
+    with pytest.raises(RegistryError, match="unknown parameter"):
+        reg.add("a3", A, "bad variant", q=1)
+
+
+def test_zero_particles_is_a_clear_error():
+    with pytest.raises(RegistryError, match="particles must be >= 1"):
+        ESTIMATORS.create("fastslam", particles=0)
+    ds = dataset_for("scene_1", seed=0).truncated(3)
+    est = ESTIMATORS.create("fastslam-de", particles=3)
+    with pytest.raises(ValueError, match="at least 4"):
+        est.reset(ds.setup(), np.random.default_rng(0))
+
+
+def test_entry_point_plugins_are_loaded(monkeypatch):
+    import algorithms.registry as r
+
+    calls = []
+
+    class EP:
+        def load(self):
+            return lambda: calls.append(1)
+
+    monkeypatch.setattr(r, "entry_points", lambda group: [EP()] if group == "fastslam_bench.test_ep" else [])
+    reg = Registry("thing", "fastslam_bench.test_ep")
+    reg.names()
+    reg.names()
+    assert calls == [1]
+
+
+def test_diagnostics_report_degeneration_numbers(low_noise_scene_1):
+    ds = low_noise_scene_1.truncated(20)
+    est, _ = run("fastslam-pso", ds, particles=10)
+    d = est.diagnostics
+    for k in ("ess", "distinct", "resampled", "fit_before_best", "fit_before_mean", "fit_after_best", "fit_after_mean", "spread"):
+        assert k in d, k
+    assert 1.0 <= d["ess"] <= 10.0 + 1e-9 and 1 <= d["distinct"] <= 10
+    assert d["fit_after_best"] >= d["fit_before_best"]
+
+
+def test_correct_weights_changes_weights_not_poses_of_the_move():
+    ds = dataset_for("scene_1", seed=0, sensor="lidar-2d").truncated(15)
+    _, a = run("fastslam-pso", ds, seed=4, particles=10)
+    _, b = run("fastslam-pso", ds, seed=4, particles=10, correct_weights=True)
+    assert a.shape == b.shape and np.isfinite(b).all()
+    assert not np.array_equal(a, b)
+
+
+def test_beam_model_and_loglik_fitness_run():
+    ds = dataset_for("scene_1", seed=0, sensor="reference").truncated(40)
+    _, a = run("fastslam", ds, particles=8, model="beam")
+    _, b = run("fastslam-pso", ds, particles=8, fitness="loglik")
+    for p in (a, b):
+        assert np.hypot(*(p[-1, :2] - ds.gt[len(ds) - 1, :2])) < 1.0
+
+
+def test_update_gating_skips_small_motions():
+    ds = dataset_for("scene_1", seed=0, sensor="lidar-2d").truncated(30)
+    est, poses = run("fastslam", ds, particles=5, linear_update=0.5, angular_update=0.5)
+    assert 1 <= est.updates <= 30 * 0.2 / 0.5 + 2
+    assert np.isfinite(poses).all()
