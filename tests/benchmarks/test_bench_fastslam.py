@@ -1,0 +1,39 @@
+"""Per-update cost of the FastSLAM estimators (run: pytest tests/benchmarks --benchmark-only).
+
+Each benchmark warms the filter up on the first 40 frames, then times one update per round on the
+frames that follow (the filter's state moves on, as in a real run)."""
+import itertools
+
+import numpy as np
+import pytest
+
+from algorithms import ESTIMATORS
+from bench.simulate import dataset_for
+
+CASES = list(itertools.product(["scene_1", "scene_2"], ["reference", "lidar-2d"], [10, 30, 100]))
+
+
+def _stepper(name, scene, sensor, n, **params):
+    ds = dataset_for(scene, seed=0, sensor=sensor)
+    est = ESTIMATORS.create(name, particles=n, **params)
+    est.reset(ds.setup(), np.random.default_rng(0))
+    frames = list(ds.frames())
+    for f in frames[:40]:
+        est.step(f)
+    it = itertools.cycle(frames[40:])
+    return lambda: est.step(next(it))
+
+
+@pytest.mark.parametrize("name", ["fastslam", "fastslam-pso", "fastslam-de"])
+@pytest.mark.parametrize("scene,sensor,n", CASES, ids=[f"{s}-{p}-N{n}" for s, p, n in CASES])
+def test_update_cost(benchmark, name, scene, sensor, n):
+    step = _stepper(name, scene, sensor, n)
+    benchmark.group = f"{scene} {sensor} N={n}"
+    benchmark.pedantic(step, rounds=40, iterations=1, warmup_rounds=2)
+
+
+@pytest.mark.parametrize("name", ["fastslam-landmarks", "fastslam-landmarks-pso", "fastslam-landmarks-de"])
+def test_landmark_update_cost(benchmark, name):
+    step = _stepper(name, "scene_2", "reference", 100)
+    benchmark.group = "landmarks scene_2 N=100"
+    benchmark.pedantic(step, rounds=60, iterations=1, warmup_rounds=2)
