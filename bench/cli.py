@@ -10,6 +10,8 @@ from pathlib import Path
 
 from tabulate import tabulate
 
+from algorithms.registry import RegistryError
+
 from .errors import BenchError
 
 
@@ -148,7 +150,13 @@ def cmd_sensors(args):
     print("\nnoise models (NAME[:LEVEL], default level): " + ", ".join(f"{k}" + (f" ({v:g})" if v is not None else "") for k, v in NOISE_KINDS.items()))
 
 
-_EXTRA_PARSERS = []
+def _extra(sub):
+    from .cli_runs import add_parsers
+
+    add_parsers(sub)
+
+
+_EXTRA_PARSERS = [_extra]
 
 
 def main(argv=None) -> int:
@@ -157,7 +165,7 @@ def main(argv=None) -> int:
     try:
         rc = args.func(args)
         return int(rc or 0)
-    except BenchError as e:
+    except (BenchError, RegistryError) as e:
         if os.environ.get("FASTSLAM_BENCH_DEBUG"):
             raise
         print(f"fastslam-bench: error: {e}", file=sys.stderr)

@@ -1,0 +1,281 @@
+"""CLI commands for estimators, single runs, suites and evaluation (registered into bench.cli)."""
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+from tabulate import tabulate
+
+from .errors import BenchError, ConfigError
+
+
+def _plugins(args):
+    from .runner import load_plugin
+
+    for p in getattr(args, "plugin", None) or []:
+        load_plugin(p)
+    return tuple(getattr(args, "plugin", None) or [])
+
+
+def cmd_estimators(args):
+    from algorithms import ESTIMATORS, OPTIMISERS
+
+    _plugins(args)
+    rows = []
+    for kind, reg in (("estimator", ESTIMATORS), ("optimiser", OPTIMISERS)):
+        for e in reg.entries():
+            rows.append({
+                "kind": kind, "name": e.name, "description": e.description,
+                "needs": sorted(getattr(e.cls, "needs", [])) if kind == "estimator" else [],
+                "params": {k: (list(v) if isinstance(v, tuple) else v) for k, v in e.defaults().items()},
+            })
+    if args.json:
+        print(json.dumps(rows, indent=2, default=str))
+        return
+    for kind in ("estimator", "optimiser"):
+        print(f"\n{kind}s:")
+        for r in rows:
+            if r["kind"] != kind:
+                continue
+            needs = f"  [needs: {', '.join(r['needs'])}]" if r["needs"] else ""
+            print(f"  {r['name']:<24} {r['description']}{needs}")
+            if args.verbose and r["params"]:
+                for k, v in r["params"].items():
+                    print(f"      {k} = {v}")
+    if not args.verbose:
+        print("\n(-v lists every parameter with its default)")
+
+
+def _parse_params(items):
+    out = {}
+    for it in items or []:
+        k, eq, v = it.partition("=")
+        if not eq or not k:
+            raise ConfigError(f"--param {it!r}: write KEY=VALUE")
+        out[k.strip()] = v.strip()
+    return out
+
+
+def _spec_for(args):
+    from .sources import is_log
+    from .suites import DataSpec, RunSpec, parse_estimator
+
+    name, inline = parse_estimator(args.estimator)
+    params = {**inline, **_parse_params(args.param)}
+    ref = str(args.dataset)
+    p = Path(ref)
+    kind = "file" if p.suffix == ".npz" else ("log" if is_log(p) else "scene")
+    ds = DataSpec(kind=kind, ref=str(p.resolve()) if kind != "scene" else ref, sensor=args.sensor, noise=args.noise,
+                  odom_noise=args.odom_noise, max_frames=args.max_frames, resolution=args.resolution)
+    from algorithms import ESTIMATORS
+
+    from .suites import normalise_params
+
+    params = normalise_params(ESTIMATORS.get(name), params)  # fails early on a bad parameter
+    return RunSpec(suite="slam", experiment="slam", estimator=name, params=tuple(sorted(params.items())), data=ds,
+                   seed=args.seed, time_limit=args.time_limit or 0.0)
+
+
+METRIC_COLUMNS = [
+    ("ate_rmse", "ATE RMSE (m)"), ("ate_se2_rmse", "ATE RMSE, SE(2)-aligned (m)"), ("ate_max", "ATE max (m)"),
+    ("final_error", "final position error (m)"), ("odom_final_error", "odometry final error (m)"),
+    ("rpe_trans_rmse", "RPE translation, 1 frame (m)"), ("rpe_rot_rmse", "RPE rotation, 1 frame (deg)"),
+    ("iou", "map IoU"), ("iou_tol1", "map IoU, 1-cell tolerance"), ("iou_own", "own-map IoU"),
+    ("landmark_rmse", "landmark RMSE (m)"), ("nees_mean", "mean NEES"),
+    ("rel_trans_mean", "relation error, translation mean (m)"), ("rel_trans_std", "relation error, translation std (m)"),
+    ("rel_rot_mean", "relation error, rotation mean (deg)"), ("rel_rot_std", "relation error, rotation std (deg)"),
+    ("ess_frac_mean", "mean N_eff / N"), ("distinct_frac_mean", "mean distinct particles / N"),
+    ("resample_rate", "resampling rate"), ("mapping_s", "mapping time (s)"), ("step_median_ms", "step median (ms)"),
+    ("step_max_ms", "step max (ms)"), ("peak_rss_mb", "peak memory (MB, process)"), ("map_mb", "particle maps (MB)"),
+]
+
+
+def cmd_slam(args):
+    from .runner import ResultStore, execute
+
+    plugins = _plugins(args)
+    spec = _spec_for(args)
+    print(f"running {spec.name} on {spec.data.label} (seed {spec.seed}) ...", file=sys.stderr)
+    payload = execute(spec, plugins=plugins)
+    rec = payload["record"]
+    out = Path(args.output or f"results/slam/{spec.data.label}-{spec.estimator}-s{spec.seed}")
+    store = ResultStore(out)
+    from .runner import code_version
+
+    rid = spec.run_id(code_version())
+    store.write(rid, spec, payload)
+    if args.json:
+        print(json.dumps({k: v for k, v in rec.items()}, indent=2, default=str))
+    else:
+        rows = [[label, f"{rec[k]:.4g}" if isinstance(rec.get(k), float) else rec.get(k)] for k, label in METRIC_COLUMNS
+                if rec.get(k) is not None and not (isinstance(rec.get(k), float) and math.isnan(rec[k]))]
+        print(tabulate([["run", rec["run"]], ["dataset", rec["dataset"]], ["frames", rec.get("frames")],
+                        ["status", rec["status"]]] + rows, tablefmt="plain"))
+        print(f"artefacts: {out / 'runs' / rid}")
+    if rec["status"] == "failed":
+        print(f"fastslam-bench: error: run failed: {rec['error']}", file=sys.stderr)
+        return 1
+    if rec["status"] == "skipped":
+        print(f"fastslam-bench: skipped: {rec['error']}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def cmd_run(args):
+    from .runner import load_results, run_specs
+    from .suites import load_suite
+
+    plugins = _plugins(args)
+    suite = load_suite(args.suite)
+    specs = suite.runs
+    if args.max_frames or args.seeds:
+        import dataclasses
+
+        seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else None
+        specs = [dataclasses.replace(s, data=dataclasses.replace(s.data, max_frames=args.max_frames or s.data.max_frames))
+                 for s in specs if seeds is None or s.seed in seeds]
+    out = Path(args.output or f"results/{suite.name}")
+    print(f"suite {suite.name}: {len(specs)} runs -> {out}", file=sys.stderr)
+    try:
+        summary = run_specs(specs, out, jobs=args.jobs, scheduler=args.scheduler, progress=not args.quiet, plugins=plugins)
+    except KeyboardInterrupt:
+        done = len(list((out / "runs").glob("*/record.json"))) if (out / "runs").exists() else 0
+        print(f"fastslam-bench: interrupted; {done} finished runs are kept in {out}: run again to resume", file=sys.stderr)
+        return 130
+    print(f"done: {summary['ok']} ok, {summary['failed']} failed, {summary['timeout']} timed out, "
+          f"{summary['skipped']} skipped, {summary['skipped_done']} already done", file=sys.stderr)
+    df = load_results(out)
+    if not args.quiet:
+        _print_summary(df)
+    if not args.no_report:
+        from .report import render_report
+
+        rep = render_report(out, args.report or f"reports/{suite.name}", title=f"fastslam-bench: {suite.name} suite",
+                            suite_description=suite.description)
+        print(f"report: {rep['markdown']} and {rep['html']}", file=sys.stderr)
+    return 0
+
+
+def _print_summary(df):
+    if df.empty:
+        return
+    cols = [c for c in ("ate_rmse", "rel_trans_mean", "iou", "mapping_s") if c in df]
+    ok = df[df["status"] == "ok"]
+    if ok.empty or not cols:
+        return
+    g = ok.groupby(["dataset", "run"])[cols].mean().reset_index()
+    print(tabulate(g, headers="keys", showindex=False, floatfmt=".4g"))
+
+
+def _associate(t_ref, t_est, max_diff):
+    if len(t_ref) == len(t_est) and np.allclose(t_ref, t_est, atol=max_diff):
+        return np.arange(len(t_ref)), np.arange(len(t_est))
+    order = np.argsort(t_ref)
+    tr = t_ref[order]
+    pos = np.clip(np.searchsorted(tr, t_est), 1, len(tr) - 1)
+    left, right = tr[pos - 1], tr[pos]
+    pick = np.where(np.abs(t_est - left) <= np.abs(right - t_est), pos - 1, pos)
+    ok = np.abs(tr[pick] - t_est) <= max_diff
+    return order[pick[ok]], np.nonzero(ok)[0]
+
+
+def cmd_evaluate(args):
+    from . import metrics as M
+    from .formats import read_map, read_tum
+
+    t_ref, ref = read_tum(args.reference)
+    t_est, est = read_tum(args.estimate)
+    i, j = _associate(t_ref, t_est, args.max_diff)
+    if len(i) < 2:
+        raise BenchError(f"{args.estimate}: fewer than 2 poses match {args.reference} by timestamp (max diff {args.max_diff} s)")
+    ref, est = ref[i], est[j]
+    out = {"poses": int(len(i)), "alignment": args.align}
+    a = M.ate(ref, est, alignment=args.align)
+    out["ate"] = {**a.stats, "unit": a.unit}
+    for part in ("translation", "rotation"):
+        r = M.rpe(ref, est, delta=args.delta if args.delta_unit == "m" else int(args.delta), unit=args.delta_unit, part=part)
+        out[f"rpe_{part}"] = {**r.stats, "unit": r.unit, "delta": args.delta, "delta_unit": args.delta_unit}
+    if args.ref_map and args.est_map:
+        gt, s1 = read_map(args.ref_map)
+        em, s2 = read_map(args.est_map)
+        if s1 != s2:
+            raise BenchError(f"{args.est_map}: map geometry differs from {args.ref_map} ({s2} vs {s1})")
+        occ = np.nan_to_num(gt, nan=0.0) > 0.5
+        out["map_iou"] = M.map_iou(em, occ)
+        out["map_iou_tol1"] = M.map_iou(em, occ, tolerance=1)
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return
+    rows = []
+    for k in ("ate", "rpe_translation", "rpe_rotation"):
+        s = out[k]
+        rows.append([k, s["unit"]] + [f"{s[x]:.6g}" for x in ("rmse", "mean", "median", "std", "min", "max")])
+    print(f"{out['poses']} matched poses, alignment {args.align}")
+    print(tabulate(rows, headers=["metric", "unit", "rmse", "mean", "median", "std", "min", "max"]))
+    if "map_iou" in out:
+        print(f"map IoU {out['map_iou']:.4f} (1-cell tolerance {out['map_iou_tol1']:.4f})")
+
+
+def cmd_report(args):
+    from .report import render_report
+
+    rep = render_report(args.results, args.output, title=args.title)
+    print(f"wrote {rep['markdown']} and {rep['html']} ({rep['figures']} figures)")
+
+
+def add_parsers(sub):
+    sp = sub.add_parser("estimators", help="list the registered estimators and pose optimisers")
+    sp.add_argument("--json", action="store_true")
+    sp.add_argument("-v", "--verbose", action="store_true", help="list parameters and defaults")
+    sp.add_argument("--plugin", action="append", help="a .py file or module that registers more")
+    sp.set_defaults(func=cmd_estimators)
+
+    sp = sub.add_parser("slam", help="run one estimator once on a dataset; print metrics, write artefacts")
+    sp.add_argument("dataset", help="scene name or .toml, dataset .npz, or CARMEN log")
+    sp.add_argument("--estimator", "-e", required=True, help="registered name, e.g. fastslam-pso or 'fastslam[particles=50]'")
+    sp.add_argument("--param", "-p", action="append", help="KEY=VALUE (repeat); optimiser.KEY=VALUE for the optimiser")
+    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--sensor")
+    sp.add_argument("--noise")
+    sp.add_argument("--odom-noise", type=float, default=1.0)
+    sp.add_argument("--max-frames", type=int)
+    sp.add_argument("--resolution", type=float, default=0.05, help="map resolution for CARMEN logs (m)")
+    sp.add_argument("--time-limit", type=float, help="seconds")
+    sp.add_argument("--plugin", action="append", help="a .py file or module that registers estimators/optimisers")
+    sp.add_argument("-o", "--output", help="results folder (default results/slam/...)")
+    sp.add_argument("--json", action="store_true")
+    sp.set_defaults(func=cmd_slam)
+
+    sp = sub.add_parser("run", help="run a suite (default: paper) in parallel and render its report")
+    sp.add_argument("suite", nargs="?", default="paper", help="suite name (suites/NAME.toml) or path")
+    sp.add_argument("--jobs", "-j", type=int, help="parallel processes (default: all cores)")
+    sp.add_argument("--scheduler", help="dask.distributed scheduler address (tcp://host:8786)")
+    sp.add_argument("-o", "--output", help="results folder (default results/SUITE)")
+    sp.add_argument("--report", help="report folder (default reports/SUITE)")
+    sp.add_argument("--no-report", action="store_true")
+    sp.add_argument("--max-frames", type=int, help="truncate every dataset (quick looks)")
+    sp.add_argument("--seeds", help="comma-separated subset of the suite's seeds")
+    sp.add_argument("--plugin", action="append", help="a .py file or module that registers estimators/optimisers")
+    sp.add_argument("-q", "--quiet", action="store_true")
+    sp.set_defaults(func=cmd_run)
+
+    sp = sub.add_parser("evaluate", help="score an estimated TUM trajectory (and map) against a reference, like evo_ape / evo_rpe")
+    sp.add_argument("reference")
+    sp.add_argument("estimate")
+    sp.add_argument("--align", choices=["none", "se2"], default="se2")
+    sp.add_argument("--delta", type=float, default=1)
+    sp.add_argument("--delta-unit", choices=["frames", "m"], default="frames")
+    sp.add_argument("--max-diff", type=float, default=0.01, help="timestamp association tolerance (s)")
+    sp.add_argument("--ref-map", help="reference map YAML (map_server)")
+    sp.add_argument("--est-map", help="estimated map YAML")
+    sp.add_argument("--json", action="store_true")
+    sp.set_defaults(func=cmd_evaluate)
+
+    sp = sub.add_parser("report", help="render the Markdown + HTML report of a results folder")
+    sp.add_argument("results")
+    sp.add_argument("-o", "--output", default=None, help="report folder (default reports/<results name>)")
+    sp.add_argument("--title", default=None)
+    sp.set_defaults(func=cmd_report)

@@ -1,0 +1,796 @@
+"""Reports: Markdown + self-contained HTML from a results table, matching the paper's Figures 1-10
+and Table 1, plus the statistics the paper lacks (confidence intervals, paired tests, degeneration
+diagnostics, a claims table).
+
+Input is either a results store (``results/<suite>/`` with ``runs/``) or a report folder that
+holds ``results.csv`` and ``series.npz`` (what a report writes beside itself, so a committed report
+can be regenerated from committed files: ``fastslam-bench report reports/paper -o reports/paper``).
+"""
+from __future__ import annotations
+
+import base64
+import datetime as _dt
+import html
+import json
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+from scipy import stats  # noqa: E402
+from tabulate import tabulate  # noqa: E402
+
+from .errors import BenchError  # noqa: E402
+
+FASTSLAM_VARIANTS = ["fastslam", "fastslam-pso", "fastslam-de"]
+LABELS = {"fastslam": "FastSLAM", "fastslam-pso": "FastSLAM-PSO", "fastslam-de": "FastSLAM-DE", "ekf-slam": "EKF-SLAM",
+          "kiss-icp": "KISS-ICP", "odometry": "odometry", "fastslam-landmarks": "FastSLAM 1.0 (landmarks)",
+          "fastslam-landmarks-pso": "FastSLAM 1.0-PSO", "fastslam-landmarks-de": "FastSLAM 1.0-DE"}
+_PALETTE = ["#2ca02c", "#1f77b4", "#d62728", "#9467bd", "#ff7f0e", "#7f7f7f", "#8c564b", "#e377c2", "#17becf", "#bcbd22"]
+PAPER_TABLE1 = {  # mapping time (s) of the paper's Table 1
+    "scene_1": {"fastslam": 4101.97, "fastslam-de": 7867.45, "fastslam-pso": 7140.36},
+    "scene_2": {"fastslam": 7334.88, "fastslam-de": 16145.49, "fastslam-pso": 15157.20},
+    "scene_3": {"fastslam": 6159.54, "fastslam-de": 12651.77, "fastslam-pso": 11456.88},
+}
+PUBLISHED_REAL = {  # ../shared/data/README.md (Kuemmerle et al. 2009)
+    "intel": {"odometry alone": "7.37 +- 14.35 m, 39.2 deg", "RBPF / GMapping, 50 particles": "0.070 +- 0.083 m",
+              "graph mapping": "0.031 +- 0.026 m"},
+    "aces": {"odometry alone": "0.55 +- 2.68 m, 2.3 deg", "RBPF / GMapping, 50 particles": "0.060 +- 0.049 m",
+             "graph mapping": "0.044 +- 0.044 m"},
+}
+ALPHA = 0.05
+
+
+def colour(estimator: str) -> str:
+    """One colour per estimator, the same in every figure (green for plain FastSLAM, as the paper)."""
+    from algorithms import ESTIMATORS
+
+    names = ESTIMATORS.names()
+    i = names.index(estimator) if estimator in names else len(names) + abs(hash(estimator)) % 5
+    return _PALETTE[i % len(_PALETTE)]
+
+
+def label(estimator: str) -> str:
+    return LABELS.get(estimator, estimator)
+
+
+# ----------------------------------------------------------------------------- inputs
+def collect(source) -> tuple[pd.DataFrame, dict]:
+    """(results DataFrame, series) from a results store or a report folder."""
+    src = Path(source)
+    if (src / "results.csv").exists() and not (src / "runs").exists():
+        df = pd.read_csv(src / "results.csv")
+        series = {}
+        if (src / "series.npz").exists():
+            with np.load(src / "series.npz", allow_pickle=False) as z:
+                for k in z.files:
+                    rid, _, name = k.partition("/")
+                    series.setdefault(rid, {})[name] = z[k]
+        return df, series
+    from .runner import load_results
+
+    df = load_results(src)
+    if df.empty:
+        raise BenchError(f"{src}: the results table is empty")
+    series = {}
+    for _, r in df.iterrows():
+        d = src / "runs" / str(r["run_id"])
+        s = {}
+        if (d / "trajectory.tum").exists():
+            from .formats import read_tum
+
+            t, p = read_tum(d / "trajectory.tum")
+            s["t"] = t
+            s["traj"] = p.astype(np.float32)
+            if (d / "ground_truth.tum").exists():
+                s["gt"] = read_tum(d / "ground_truth.tum")[1].astype(np.float32)
+        if (d / "diagnostics.csv").exists():
+            diag = pd.read_csv(d / "diagnostics.csv")
+            for c in ("ess_frac", "distinct"):
+                if c in diag:
+                    s[c] = diag[c].to_numpy(np.float32)
+        if s:
+            series[str(r["run_id"])] = s
+    return df, series
+
+
+def _attach_maps(source, df, series, wanted):
+    src = Path(source)
+    if not (src / "runs").exists():
+        return
+    from .formats import read_map
+
+    for rid in wanted:
+        for key, name in (("map", "map.yaml"), ("own_map", "own_map.yaml")):
+            f = src / "runs" / rid / name
+            if f.exists():
+                prob, spec = read_map(f)
+                series.setdefault(rid, {})[key] = prob.astype(np.float16)
+                series[rid][key + "_spec"] = np.array([spec.resolution, spec.origin[0], spec.origin[1]])
+
+
+def save_compact(out: Path, df: pd.DataFrame, series: dict):
+    df.to_csv(out / "results.csv", index=False)
+    flat = {f"{rid}/{k}": v for rid, s in series.items() for k, v in s.items()}
+    np.savez_compressed(out / "series.npz", **flat)
+
+
+# ----------------------------------------------------------------------------- statistics
+def mean_ci(x) -> tuple[float, float, float, int]:
+    """Mean and 95 % t-interval over seeds."""
+    x = np.asarray(pd.to_numeric(pd.Series(x), errors="coerce").dropna(), float)
+    n = len(x)
+    if n == 0:
+        return (math.nan, math.nan, math.nan, 0)
+    m = float(x.mean())
+    if n < 2:
+        return (m, math.nan, math.nan, n)
+    h = float(stats.t.ppf(0.975, n - 1) * x.std(ddof=1) / math.sqrt(n))
+    return (m, m - h, m + h, n)
+
+
+def fmt_ci(x, digits=3) -> str:
+    m, lo, hi, n = mean_ci(x)
+    if n == 0:
+        return "-"
+    if n < 2 or not np.isfinite(lo):
+        return f"{m:.{digits}f}"
+    return f"{m:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+def paired(df, metric, a, b, keys=("dataset", "seed", "p_particles", "noise")):
+    """Paired samples of ``metric`` for estimators a and b matched on ``keys``."""
+    keys = [k for k in keys if k in df]
+    A = df[df["estimator"] == a].set_index(keys)[metric]
+    B = df[df["estimator"] == b].set_index(keys)[metric]
+    A = A[~A.index.duplicated()]
+    B = B[~B.index.duplicated()]
+    j = A.index.intersection(B.index)
+    x = pd.to_numeric(A.loc[j], errors="coerce").to_numpy(float)
+    y = pd.to_numeric(B.loc[j], errors="coerce").to_numpy(float)
+    ok = np.isfinite(x) & np.isfinite(y)
+    return x[ok], y[ok]
+
+
+def wilcoxon(x, y) -> float:
+    if len(x) < 2 or np.allclose(x, y):
+        return math.nan
+    try:
+        return float(stats.wilcoxon(x, y).pvalue)
+    except ValueError:
+        return math.nan
+
+
+def verdict(x, y, lower_is_better=True) -> tuple[str, float]:
+    """'supported' when x beats y significantly, 'contradicted' when y beats x, else 'not significant'."""
+    p = wilcoxon(x, y)
+    if not np.isfinite(p) or p >= ALPHA:
+        return "not significant", p
+    better = np.median(x - y) < 0 if lower_is_better else np.median(x - y) > 0
+    return ("supported" if better else "contradicted"), p
+
+
+# ----------------------------------------------------------------------------- document
+class Doc:
+    """Blocks rendered to both Markdown and HTML."""
+
+    def __init__(self, out: Path):
+        self.out = out
+        self.blocks = []
+        self.figures = []
+
+    def h(self, level, text):
+        self.blocks.append(("h", level, text))
+
+    def p(self, text):
+        self.blocks.append(("p", text))
+
+    def table(self, df: pd.DataFrame, caption=None):
+        self.blocks.append(("table", df, caption))
+
+    def fig(self, fig, name, caption):
+        path = self.out / "figures" / f"{name}.png"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=110, bbox_inches="tight")
+        plt.close(fig)
+        self.figures.append(path)
+        self.blocks.append(("fig", f"figures/{name}.png", caption))
+
+    def markdown(self) -> str:
+        out = []
+        for b in self.blocks:
+            if b[0] == "h":
+                out.append("#" * b[1] + " " + b[2])
+            elif b[0] == "p":
+                out.append(b[1])
+            elif b[0] == "table":
+                if b[2]:
+                    out.append(f"*{b[2]}*")
+                out.append(tabulate(b[1], headers="keys", tablefmt="pipe", showindex=False, disable_numparse=True))
+            elif b[0] == "fig":
+                out.append(f"![{b[2]}]({b[1]})\n\n*{b[2]}*")
+        return "\n\n".join(out) + "\n"
+
+    def html(self, title) -> str:
+        parts = [f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>{html.escape(title)}</title>",
+                 "<style>body{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;color:#222}"
+                 "table{border-collapse:collapse;margin:1em 0;font-size:0.9em}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}"
+                 "th{background:#f3f3f3}td:first-child,th:first-child{text-align:left}img{max-width:100%}"
+                 ".failed{background:#fdd}figcaption{font-style:italic;color:#555}</style></head><body>"]
+        for b in self.blocks:
+            if b[0] == "h":
+                parts.append(f"<h{b[1]}>{html.escape(b[2])}</h{b[1]}>")
+            elif b[0] == "p":
+                parts.append(f"<p>{_inline_html(b[1])}</p>")
+            elif b[0] == "table":
+                if b[2]:
+                    parts.append(f"<p><em>{html.escape(b[2])}</em></p>")
+                parts.append(_html_table(b[1]))
+            elif b[0] == "fig":
+                data = base64.b64encode((self.out / b[1]).read_bytes()).decode()
+                parts.append(f"<figure><img src='data:image/png;base64,{data}' alt='{html.escape(b[2], quote=True)}'>"
+                             f"<figcaption>{html.escape(b[2])}</figcaption></figure>")
+        parts.append("</body></html>")
+        return "\n".join(parts)
+
+
+def _inline_html(text):
+    t = html.escape(text)
+    import re
+
+    t = re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", t)
+    t = re.sub(r"`(.+?)`", r"<code>\1</code>", t)
+    return t.replace("\n", "<br>")
+
+
+def _html_table(df):
+    rows = ["<table><thead><tr>" + "".join(f"<th>{html.escape(str(c))}</th>" for c in df.columns) + "</tr></thead><tbody>"]
+    for _, r in df.iterrows():
+        cls = " class='failed'" if any(str(v).startswith("FAILED") or str(v) in ("failed", "timeout") for v in r.values) else ""
+        rows.append(f"<tr{cls}>" + "".join(f"<td>{html.escape(str(v))}</td>" for v in r.values) + "</tr>")
+    rows.append("</tbody></table>")
+    return "".join(rows)
+
+
+# ----------------------------------------------------------------------------- figures
+def _scene_of(name):
+    from .scene import is_scene_ref, load_scene
+
+    try:
+        return load_scene(name) if is_scene_ref(name) else None
+    except Exception:
+        return None
+
+
+def _pick(df, scene, est, experiment="main", seed=None):
+    d = df[(df["dataset"] == scene) & (df["estimator"] == est) & (df["status"] == "ok")]
+    if "experiment" in d and experiment in set(d["experiment"]):
+        d = d[d["experiment"] == experiment]
+    if "noise" in d and d["noise"].notna().any():
+        pref = d[d["noise"].isin(["gaussian:1", None]) | d["noise"].isna()]
+        d = pref if len(pref) else d
+    if d.empty:
+        return None
+    seed = d["seed"].min() if seed is None else seed
+    d = d[d["seed"] == seed]
+    return d.iloc[0] if len(d) else None
+
+
+def fig_maps_and_paths(doc, df, series, scene, num):
+    sc = _scene_of(scene)
+    rows = [(e, _pick(df, scene, e)) for e in FASTSLAM_VARIANTS]
+    rows = [(e, r) for e, r in rows if r is not None and str(r["run_id"]) in series]
+    if not rows or sc is None:
+        return
+    from .plots import draw_occupancy
+
+    fig, axes = plt.subplots(1, len(rows) + 1, figsize=(4.2 * (len(rows) + 1) * max(1, sc.map_spec.width / sc.map_spec.height / 1.6), 4.0),
+                             squeeze=False)
+    ax = axes[0][0]
+    draw_occupancy(ax, sc.occ, sc.map_spec)
+    gt = sc.ground_truth()
+    ax.plot(gt[:, 0], gt[:, 1], "-", color="black", lw=1.2, label="ground truth")
+    ax.set_title("ground truth", fontsize=9)
+    for ax, (e, r) in zip(axes[0][1:], rows):
+        s = series[str(r["run_id"])]
+        m = s.get("own_map", s.get("map"))
+        if m is not None:
+            draw_occupancy(ax, m.astype(float), sc.map_spec, prob=True)
+        else:
+            draw_occupancy(ax, sc.occ, sc.map_spec)
+        g = s.get("gt", gt)
+        ax.plot(g[:, 0], g[:, 1], "--", color="black", lw=0.9, label="ground truth")
+        ax.plot(s["traj"][:, 0], s["traj"][:, 1], "-", color="tab:green", lw=1.3, label="estimate")
+        ax.set_title(f"{label(e)} (N={_n(r)}, seed {int(r['seed'])})\nATE {r['ate_rmse']:.3f} m", fontsize=9)
+    axes[0][1].legend(loc="best", fontsize=7)
+    doc.fig(fig, f"fig{num}_{scene}_maps", f"Figure {num}: {scene}: maps and trajectories (estimate green, ground truth dashed) "
+                                          "of FastSLAM, FastSLAM-PSO and FastSLAM-DE")
+
+
+def _n(r):
+    v = r.get("p_particles", None)
+    try:
+        return int(v)
+    except (TypeError, ValueError):
+        return "?"
+
+
+def fig_xy(doc, df, series, scene, num):
+    rows = [(e, _pick(df, scene, e)) for e in FASTSLAM_VARIANTS]
+    rows = [(e, r) for e, r in rows if r is not None and "gt" in series.get(str(r["run_id"]), {})]
+    if not rows:
+        return
+    fig, axes = plt.subplots(2, 2, figsize=(11, 6), sharex=True)
+    g = series[str(rows[0][1]["run_id"])]
+    t = g["t"] - g["t"][0]
+    axes[0][0].plot(t, g["gt"][:, 0], color="black", lw=1.5, label="ground truth")
+    axes[0][1].plot(t, g["gt"][:, 1], color="black", lw=1.5, label="ground truth")
+    for e, r in rows:
+        s = series[str(r["run_id"])]
+        tt = s["t"] - s["t"][0]
+        axes[0][0].plot(tt, s["traj"][:, 0], color=colour(e), lw=1, label=label(e))
+        axes[0][1].plot(tt, s["traj"][:, 1], color=colour(e), lw=1, label=label(e))
+        axes[1][0].plot(tt, s["traj"][:, 0] - s["gt"][:, 0], color=colour(e), lw=1, label=label(e))
+        axes[1][1].plot(tt, s["traj"][:, 1] - s["gt"][:, 1], color=colour(e), lw=1, label=label(e))
+    for ax, yl in zip(axes.flat, ["X (m)", "Y (m)", "X error (m)", "Y error (m)"]):
+        ax.set_ylabel(yl)
+        ax.grid(alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("time (s)")
+    axes[0][0].legend(fontsize=7)
+    doc.fig(fig, f"fig{num}_{scene}_xy", f"Figure {num}: {scene}: X and Y over time against the ground truth, and their deviation")
+
+
+def fig_sweep_deviation(doc, df, scene, num):
+    d = _sweep(df, scene)
+    if d is None:
+        return
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    for e in FASTSLAM_VARIANTS:
+        de = d[d["estimator"] == e]
+        if de.empty:
+            continue
+        for ax, col in zip(axes, ("ate_rmse", "final_error")):
+            g = de.groupby("N")[col]
+            ns = sorted(g.groups)
+            m = np.array([mean_ci(g.get_group(n))[:3] for n in ns])
+            ax.plot(ns, m[:, 0], "o-", color=colour(e), label=label(e))
+            ax.fill_between(ns, m[:, 1], m[:, 2], color=colour(e), alpha=0.15)
+    axes[0].set_ylabel("trajectory deviation: ATE RMSE (m)")
+    axes[1].set_ylabel("final position error (m)")
+    for ax in axes:
+        ax.set_xlabel("particles N")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    doc.fig(fig, f"fig{num}_{scene}_sweep", f"Figure {num}: {scene}: trajectory deviation for N = 10 to 100 (mean and 95 % CI over seeds)")
+
+
+def _sweep(df, scene):
+    d = df[(df["dataset"] == scene) & df["estimator"].isin(FASTSLAM_VARIANTS) & (df["status"] == "ok")].copy()
+    if "p_particles" not in d or d.empty:
+        return None
+    if "noise" in d and d["noise"].notna().any():
+        d = d[d["noise"].isna() | (d["noise"] == "gaussian:1")]
+    d["N"] = pd.to_numeric(d["p_particles"], errors="coerce")
+    d = d[d["N"].notna()]
+    if d["N"].nunique() < 2:
+        return None
+    return d
+
+
+def fig_sweep_maps(doc, df, series, scene="scene_1", est="fastslam-pso", num=10):
+    d = _sweep(df, scene)
+    sc = _scene_of(scene)
+    if d is None or sc is None:
+        return
+    d = d[d["estimator"] == est]
+    if d.empty:
+        return
+    seed = d["seed"].min()
+    d = d[d["seed"] == seed].sort_values("N")
+    d = d[[("own_map" in series.get(str(r), {})) or ("map" in series.get(str(r), {})) for r in d["run_id"]]]
+    if d.empty:
+        return
+    from .plots import draw_occupancy
+
+    n = len(d)
+    cols = min(5, n)
+    rws = int(math.ceil(n / cols))
+    fig, axes = plt.subplots(rws, cols, figsize=(3.6 * cols, 2.2 * rws), squeeze=False)
+    for ax in axes.flat:
+        ax.axis("off")
+    for ax, (_, r) in zip(axes.flat, d.iterrows()):
+        s = series[str(r["run_id"])]
+        ax.axis("on")
+        draw_occupancy(ax, s.get("own_map", s.get("map")).astype(float), sc.map_spec, prob=True)
+        ax.plot(s["traj"][:, 0], s["traj"][:, 1], color="tab:green", lw=0.8)
+        ax.set_title(f"N = {int(r['N'])}: ATE {r['ate_rmse']:.2f} m", fontsize=8)
+        ax.set_xlabel("")
+        ax.set_ylabel("")
+        ax.tick_params(labelsize=6)
+    doc.fig(fig, f"fig{num}_{scene}_maps_by_N", f"Figure {num}: maps of {scene} built by {label(est)} for N = 10 to 100 (seed {int(seed)})")
+
+
+def fig_degeneration(doc, df, series, scenes):
+    have = [(sc, e) for sc in scenes for e in FASTSLAM_VARIANTS]
+    fig, axes = plt.subplots(2, len(scenes), figsize=(5 * len(scenes), 6), squeeze=False)
+    drawn = False
+    for j, sc in enumerate(scenes):
+        for e in FASTSLAM_VARIANTS:
+            d = df[(df["dataset"] == sc) & (df["estimator"] == e) & (df["status"] == "ok")]
+            if "experiment" in d and "main" in set(d["experiment"]):
+                d = d[d["experiment"] == "main"]
+            curves_e = [series[str(r)]["ess_frac"] for r in d["run_id"] if "ess_frac" in series.get(str(r), {})]
+            curves_d = [series[str(r)]["distinct"] / max(_n(row), 1) if isinstance(_n(row), int) else series[str(r)]["distinct"]
+                        for r, (_, row) in zip(d["run_id"], d.iterrows()) if "distinct" in series.get(str(r), {})]
+            for ax, curves in ((axes[0][j], curves_e), (axes[1][j], curves_d)):
+                if not curves:
+                    continue
+                L = min(len(c) for c in curves)
+                m = np.nanmean(np.array([c[:L] for c in curves], float), axis=0)
+                w = max(1, L // 50)
+                ms = pd.Series(m).rolling(w, min_periods=1).mean()
+                ax.plot(np.arange(L), ms, color=colour(e), label=label(e))
+                drawn = True
+        axes[0][j].set_title(sc, fontsize=9)
+        axes[0][j].set_ylabel("N_eff / N (before resampling)")
+        axes[1][j].set_ylabel("distinct particles / N")
+        axes[1][j].set_xlabel("frame")
+        for ax in axes[:, j]:
+            ax.set_ylim(0, 1.05)
+            ax.grid(alpha=0.3)
+    if not drawn or not have:
+        plt.close(fig)
+        return
+    axes[0][0].legend(fontsize=7)
+    doc.fig(fig, "fig_degeneration", "Effective sample size and particle diversity over time (mean over seeds, smoothed): "
+                                     "the degeneration the paper claims PSO mitigates")
+
+
+def fig_noise(doc, df):
+    d = df[(df["status"] == "ok") & df["noise"].notna()] if "noise" in df else pd.DataFrame()
+    if d.empty or d["noise"].nunique() < 2:
+        return None
+    order = sorted(d["noise"].unique(), key=lambda s: (s.split(":")[0], float(s.split(":")[1]) if ":" in s else 0))
+    fig, ax = plt.subplots(figsize=(max(6, 1.1 * len(order)), 3.8))
+    ests = [e for e in d["estimator"].unique()]
+    wdt = 0.8 / max(1, len(ests))
+    for k, e in enumerate(ests):
+        m = [mean_ci(d[(d["estimator"] == e) & (d["noise"] == nz)]["ate_rmse"]) for nz in order]
+        x = np.arange(len(order)) + k * wdt
+        mu = np.array([v[0] for v in m])
+        err = np.array([[v[0] - v[1] if np.isfinite(v[1]) else 0 for v in m], [v[2] - v[0] if np.isfinite(v[2]) else 0 for v in m]])
+        ax.bar(x, mu, wdt, yerr=err, color=colour(e), label=label(e), capsize=2)
+    ax.set_xticks(np.arange(len(order)) + 0.4 - wdt / 2)
+    ax.set_xticklabels(order, rotation=30, fontsize=8)
+    ax.set_ylabel("ATE RMSE (m)")
+    ax.set_yscale("log")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3, axis="y")
+    doc.fig(fig, "fig_noise", "Accuracy as the noise model and level change (mean and 95 % CI over seeds)")
+    return order
+
+
+def fig_time_vs_n(doc, df, scenes):
+    fig, axes = plt.subplots(1, len(scenes), figsize=(5 * len(scenes), 3.6), squeeze=False)
+    drawn = False
+    for ax, sc in zip(axes[0], scenes):
+        d = _sweep(df, sc)
+        if d is None:
+            continue
+        for e in FASTSLAM_VARIANTS:
+            de = d[d["estimator"] == e]
+            if de.empty:
+                continue
+            g = de.groupby("N")["mapping_s"].mean()
+            ax.plot(g.index, g.values, "o-", color=colour(e), label=label(e))
+            drawn = True
+        ax.set_title(sc, fontsize=9)
+        ax.set_xlabel("particles N")
+        ax.set_ylabel("mapping time (s)")
+        ax.grid(alpha=0.3)
+    if not drawn:
+        plt.close(fig)
+        return
+    axes[0][0].legend(fontsize=7)
+    doc.fig(fig, "fig_time_vs_n", "Mapping time as N grows (mean over seeds, this machine)")
+
+
+# ----------------------------------------------------------------------------- tables
+def accuracy_table(df) -> pd.DataFrame:
+    ok = df[df["status"] == "ok"]
+    if "experiment" in ok and "main" in set(ok["experiment"]):
+        ok = ok[ok["experiment"] == "main"]
+    rows = []
+    for (ds, run), g in ok.groupby(["dataset", "run"], sort=True):
+        row = {"dataset": ds, "run": run, "seeds": int(g["seed"].nunique())}
+        for col, name in (("ate_rmse", "ATE RMSE (m)"), ("rpe_trans_rmse", "RPE trans (m)"), ("rpe_rot_rmse", "RPE rot (deg)"),
+                          ("iou", "map IoU"), ("iou_tol1", "IoU, 1-cell tol."), ("landmark_rmse", "landmark RMSE (m)"),
+                          ("rel_trans_mean", "relation err. (m)"), ("rel_rot_mean", "relation err. (deg)")):
+            if col in g and pd.to_numeric(g[col], errors="coerce").notna().any():
+                row[name] = fmt_ci(g[col])
+        rows.append(row)
+    t = pd.DataFrame(rows).fillna("-")
+    return t
+
+
+def table1(df) -> pd.DataFrame | None:
+    ok = df[(df["status"] == "ok") & df["estimator"].isin(FASTSLAM_VARIANTS)]
+    if "experiment" in ok and "main" in set(ok["experiment"]):
+        ok = ok[ok["experiment"] == "main"]
+    if ok.empty:
+        return None
+    rows = []
+    for sc in sorted(ok["dataset"].unique()):
+        base = ok[(ok["dataset"] == sc) & (ok["estimator"] == "fastslam")]["mapping_s"].mean()
+        for e in FASTSLAM_VARIANTS:
+            g = ok[(ok["dataset"] == sc) & (ok["estimator"] == e)]
+            if g.empty:
+                continue
+            m = g["mapping_s"].mean()
+            paper = PAPER_TABLE1.get(sc, {}).get(e)
+            pbase = PAPER_TABLE1.get(sc, {}).get("fastslam")
+            rows.append({
+                "scene": sc, "estimator": label(e), "N": _n(g.iloc[0]),
+                "mapping time (s)": fmt_ci(g["mapping_s"], 2),
+                "ratio to FastSLAM": f"{m / base:.2f}" if base and np.isfinite(base) else "-",
+                "paper (s)": f"{paper:.2f}" if paper else "-",
+                "paper ratio": f"{paper / pbase:.2f}" if paper and pbase else "-",
+                "step median (ms)": f"{g['step_median_ms'].mean():.2f}",
+            })
+    return pd.DataFrame(rows)
+
+
+def comparisons(df) -> pd.DataFrame:
+    ok = df[df["status"] == "ok"]
+    rows = []
+    pairs_ = [("fastslam-pso", "fastslam"), ("fastslam-de", "fastslam"), ("fastslam-pso", "fastslam-de")]
+    scopes = [("all scenes, seeds and N", None)] + [(sc, sc) for sc in sorted(ok["dataset"].unique())]
+    for metric, mname in (("ate_rmse", "ATE RMSE"), ("mapping_s", "mapping time")):
+        if metric not in ok:
+            continue
+        for a, b in pairs_:
+            for sname, sc in scopes:
+                d = ok if sc is None else ok[ok["dataset"] == sc]
+                x, y = paired(d, metric, a, b)
+                if len(x) == 0:
+                    continue
+                p = wilcoxon(x, y)
+                rows.append({"metric": mname, "comparison": f"{label(a)} vs {label(b)}", "scope": sname, "pairs": len(x),
+                             f"median {label(a)}": f"{np.median(x):.4g}", f"median {label(b)}": f"{np.median(y):.4g}",
+                             "median difference": f"{np.median(x - y):+.4g}",
+                             "Wilcoxon p": f"{p:.3g}" if np.isfinite(p) else "n/a",
+                             "significant (5 %)": "yes" if np.isfinite(p) and p < ALPHA else "no"})
+    t = pd.DataFrame(rows)
+    if not t.empty:
+        t = t.rename(columns=lambda c: c)
+        t = t.fillna("")
+    return t
+
+
+def claims(df) -> pd.DataFrame:
+    ok = df[df["status"] == "ok"]
+    rows = []
+
+    def add(claim, x, y, lower, what):
+        if len(x) == 0:
+            rows.append({"claim": claim, "verdict": "not tested", "evidence": f"no paired runs for {what}"})
+            return
+        v, p = verdict(x, y, lower)
+        rows.append({"claim": claim, "verdict": v,
+                     "evidence": f"{what}: median {np.median(x):.4g} vs {np.median(y):.4g} over {len(x)} paired runs, "
+                                 f"Wilcoxon p = {p:.3g}" if np.isfinite(p) else f"{what}: {len(x)} pairs, no test possible"})
+
+    x, y = paired(ok, "ate_rmse", "fastslam-pso", "fastslam")
+    add("FastSLAM-PSO is more accurate than FastSLAM", x, y, True, "ATE RMSE (m)")
+    x, y = paired(ok, "ate_rmse", "fastslam-pso", "fastslam-de")
+    add("FastSLAM-PSO is more accurate than FastSLAM-DE", x, y, True, "ATE RMSE (m)")
+    x, y = paired(ok, "mapping_s", "fastslam-pso", "fastslam-de")
+    add("FastSLAM-PSO is faster than FastSLAM-DE", x, y, True, "mapping time (s)")
+    if "ess_frac_mean" in ok:
+        x, y = paired(ok, "ess_frac_mean", "fastslam-pso", "fastslam")
+        add("PSO mitigates particle degeneration (higher N_eff / N than FastSLAM)", x, y, False, "mean N_eff / N")
+    if "distinct_frac_mean" in ok:
+        x, y = paired(ok, "distinct_frac_mean", "fastslam-pso", "fastslam")
+        add("PSO keeps more distinct particles than FastSLAM", x, y, False, "mean distinct / N")
+    # accuracy levels off near N = 80 to 90
+    for sc in sorted(ok["dataset"].unique()):
+        d = _sweep(ok, sc)
+        if d is None:
+            continue
+        d = d[d["estimator"] == "fastslam-pso"]
+        if d["N"].nunique() < 3:
+            continue
+        groups = [g["ate_rmse"].to_numpy(float) for _, g in d.groupby("N")]
+        means = d.groupby("N")["ate_rmse"].mean()
+        try:
+            kw = float(stats.kruskal(*groups).pvalue)
+        except ValueError:
+            kw = math.nan
+        best = means.min()
+        level = next((n for n in means.index if (means.loc[means.index >= n] <= 1.1 * best).all()), means.index.max())
+        if not np.isfinite(kw) or kw >= ALPHA:
+            v = "not significant"
+        else:
+            v = "supported" if 80 <= level <= 90 else "contradicted"
+        rows.append({"claim": f"accuracy levels off near N = 80 to 90 ({sc}, FastSLAM-PSO)", "verdict": v,
+                     "evidence": f"mean ATE stays within 10 % of its best from N = {int(level)} on; "
+                                 f"Kruskal-Wallis across N: p = {kw:.3g}; mean ATE at N = {int(means.index.min())}: "
+                                 f"{means.iloc[0]:.3f} m, at N = {int(means.index.max())}: {means.iloc[-1]:.3f} m"})
+    return pd.DataFrame(rows)
+
+
+def failures_table(df) -> pd.DataFrame:
+    bad = df[df["status"] != "ok"]
+    if bad.empty:
+        return pd.DataFrame()
+    cols = ["status", "run", "dataset", "seed", "error"]
+    t = bad[[c for c in cols if c in bad]].copy()
+    t["status"] = t["status"].map(lambda s: f"FAILED ({s})" if s in ("failed", "timeout") else s)
+    t["error"] = t["error"].fillna("").map(lambda s: str(s)[:160])
+    return t
+
+
+def real_table(df):
+    ok = df[(df["status"] == "ok") & df.get("rel_trans_mean", pd.Series(dtype=float)).notna()] if "rel_trans_mean" in df else pd.DataFrame()
+    if ok.empty:
+        return None
+    rows = []
+    for (ds, run), g in ok.groupby(["dataset", "run"]):
+        rows.append({"log": ds, "run": run, "seeds": g["seed"].nunique(),
+                     "translation (m)": f"{g['rel_trans_mean'].mean():.3f} +- {g['rel_trans_std'].mean():.3f}",
+                     "rotation (deg)": f"{g['rel_rot_mean'].mean():.2f} +- {g['rel_rot_std'].mean():.2f}",
+                     "mapping time (s)": f"{g['mapping_s'].mean():.1f}"})
+    for ds, pub in PUBLISHED_REAL.items():
+        if ds in set(ok["dataset"]):
+            for k, v in pub.items():
+                rows.append({"log": ds, "run": f"published: {k}", "seeds": "", "translation (m)": v, "rotation (deg)": "",
+                             "mapping time (s)": ""})
+    return pd.DataFrame(rows)
+
+
+# ----------------------------------------------------------------------------- main
+def render_report(results, out=None, title=None, suite_description: str = "") -> dict:
+    results = Path(results)
+    out = Path(out) if out else Path("reports") / results.name
+    out.mkdir(parents=True, exist_ok=True)
+    df, series = collect(results)
+    if df.empty:
+        raise BenchError(f"{results}: no runs to report")
+    for c in ("status", "dataset", "estimator", "run", "seed"):
+        if c not in df:
+            raise BenchError(f"{results}: results table lacks the column {c!r}")
+    if "experiment" not in df:
+        df["experiment"] = "main"
+    scenes = [s for s in ("scene_1", "scene_2", "scene_3") if s in set(df["dataset"])]
+    others = [s for s in sorted(df["dataset"].unique()) if s not in scenes and _scene_of(s) is not None]
+    figure_scenes = scenes + others
+    # runs whose maps the figures need
+    wanted = set()
+    for sc in figure_scenes:
+        for e in FASTSLAM_VARIANTS:
+            r = _pick(df, sc, e)
+            if r is not None:
+                wanted.add(str(r["run_id"]))
+    sw = _sweep(df[df["status"] == "ok"], "scene_1") if "scene_1" in scenes else None
+    if sw is not None:
+        d = sw[sw["estimator"] == "fastslam-pso"]
+        d = d[d["seed"] == d["seed"].min()]
+        wanted |= set(map(str, d["run_id"]))
+    _attach_maps(results, df, series, wanted)
+
+    doc = Doc(out)
+    title = title or f"fastslam-bench report: {results.name}"
+    doc.h(1, title)
+    n = df["status"].value_counts().to_dict()
+    code = ", ".join(sorted(set(map(str, df.get("code_version", pd.Series(dtype=str)).dropna())))) if "code_version" in df else ""
+    doc.p((suite_description + "\n\n" if suite_description else "") +
+          f"{len(df)} runs: {n.get('ok', 0)} ok, {n.get('failed', 0)} failed, {n.get('timeout', 0)} timed out, "
+          f"{n.get('skipped', 0)} skipped. Rendered {_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')} "
+          f"from `{results}`" + (f", code {code}" if code else "") + ". "
+          "Intervals are 95 % t-intervals of the mean over seeds. ATE is the RMSE of the position error without "
+          "alignment (every estimator starts at the known initial pose in the map frame); the SE(2)-aligned ATE is in "
+          "results.csv (`ate_se2_rmse`). Map IoU compares each run's map, rebuilt from its trajectory and the scans by "
+          "one shared rasteriser, with the ground truth's obstacle surface cells.")
+    ft = failures_table(df)
+    if not ft.empty:
+        doc.h(2, "Runs that did not finish")
+        doc.p("These runs are marked here, not dropped: the tables below use the runs that finished.")
+        doc.table(ft)
+
+    doc.h(2, "Claims of the paper, measured")
+    ct = claims(df)
+    if not ct.empty:
+        doc.table(ct, "Verdict at the 5 % level of a two-sided test; 'not significant' means the data neither support nor contradict the claim.")
+
+    doc.h(2, "Figure 1: the scenes")
+    if figure_scenes:
+        from .plots import plot_scenes
+
+        p = plot_scenes(figure_scenes[:3], out=out / "figures" / "fig1_scenes.png")
+        doc.figures.append(p)
+        doc.blocks.append(("fig", "figures/fig1_scenes.png", "Figure 1: the scenes, obstacles gray, free space white, with route and landmarks"))
+
+    doc.h(2, "Figures 2-7: maps, trajectories, X and Y over time")
+    paper_num = {"scene_1": 2, "scene_2": 4, "scene_3": 6}
+    extra = 11
+    for sc in figure_scenes:
+        num = paper_num.get(sc)
+        if num is None:
+            num, extra = extra, extra + 2
+        fig_maps_and_paths(doc, df, series, sc, num)
+        fig_xy(doc, df, series, sc, num + 1)
+
+    t1 = table1(df)
+    if t1 is not None and not t1.empty:
+        doc.h(2, "Table 1: mapping time")
+        doc.p("Mapping time is the sum of the estimator's per-frame update times of a run on this machine. The paper's "
+              "absolute times come from another machine and implementation; the ratios to plain FastSLAM are what compare.")
+        doc.table(t1)
+
+    doc.h(2, "Accuracy (mean and 95 % CI over seeds)")
+    doc.table(accuracy_table(df))
+
+    ctab = comparisons(df)
+    if not ctab.empty:
+        doc.h(2, "Paired comparisons across seeds")
+        doc.p("Wilcoxon signed-rank tests on runs paired by scene, seed, particle count and noise model.")
+        doc.table(ctab)
+
+    doc.h(2, "Particle degeneration")
+    fig_degeneration(doc, df, series, figure_scenes[:3] or scenes)
+    if "ess_frac_mean" in df:
+        ok = df[(df["status"] == "ok") & df["ess_frac_mean"].notna()]
+        if not ok.empty:
+            rows = []
+            for (ds, run), g in ok.groupby(["dataset", "run"]):
+                rows.append({"dataset": ds, "run": run, "mean N_eff / N": fmt_ci(g["ess_frac_mean"]),
+                             "mean distinct / N": fmt_ci(g["distinct_frac_mean"]), "resampling rate": fmt_ci(g["resample_rate"])})
+            doc.table(pd.DataFrame(rows))
+
+    sweep_scenes = [s for s in ("scene_1", "scene_2") if _sweep(df[df["status"] == "ok"], s) is not None]
+    if sweep_scenes:
+        doc.h(2, "Figures 8-10: the particle sweep")
+        for k, sc in enumerate(sweep_scenes):
+            fig_sweep_deviation(doc, df, sc, 8 + k)
+        fig_sweep_maps(doc, df, series)
+        fig_time_vs_n(doc, df, sweep_scenes)
+
+    nz = None
+    if "noise" in df and df["noise"].nunique() > 1:
+        doc.h(2, "Accuracy as noise grows")
+        nz = fig_noise(doc, df)
+        if nz:
+            ok = df[(df["status"] == "ok") & df["noise"].notna()]
+            rows = []
+            for (run, noise), g in ok.groupby(["run", "noise"]):
+                rows.append({"run": run, "noise": noise, "ATE RMSE (m)": fmt_ci(g["ate_rmse"]), "seeds": g["seed"].nunique()})
+            doc.table(pd.DataFrame(rows))
+
+    rt = real_table(df)
+    if rt is not None:
+        doc.h(2, "Real logs: relation errors (Kuemmerle et al. 2009)")
+        doc.table(rt, "mean +- std over all relations, averaged over seeds; published figures from ../shared/data/README.md")
+
+    doc.h(2, "Per-step cost")
+    ok = df[df["status"] == "ok"]
+    if "step_median_ms" in ok and not ok.empty:
+        g = ok.groupby(["dataset", "run"]).agg(step_median_ms=("step_median_ms", "mean"), step_max_ms=("step_max_ms", "max"),
+                                               mapping_s=("mapping_s", "mean"), peak_rss_mb=("peak_rss_mb", "max")).reset_index()
+        for c in ("step_median_ms", "step_max_ms", "mapping_s", "peak_rss_mb"):
+            g[c] = g[c].map(lambda v: f"{v:.3g}")
+        doc.table(g.rename(columns={"step_median_ms": "step median (ms)", "step_max_ms": "step max (ms)",
+                                    "mapping_s": "mapping time (s)", "peak_rss_mb": "peak memory (MB, process)"}))
+
+    md = out / "README.md"
+    md.write_text(doc.markdown())
+    page = out / "report.html"
+    page.write_text(doc.html(title))
+    save_compact(out, df, series)
+    (out / "summary.json").write_text(json.dumps({"runs": int(len(df)), "status": {k: int(v) for k, v in n.items()},
+                                                  "figures": [str(f.relative_to(out)) for f in doc.figures]}, indent=1))
+    return {"markdown": md, "html": page, "figures": len(doc.figures), "out": out}

@@ -1,0 +1,269 @@
+"""Experiment suites: scenes or logs x estimators x parameter grids x seeds, from a TOML file.
+
+A suite is ``suites/<name>.toml`` (or any path); see README.md for the format. Expansion gives
+one :class:`RunSpec` per run, named from its parameters (``fastslam-pso[particles=50]``).
+"""
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import os
+import re
+import tomllib
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from algorithms import ESTIMATORS, RegistryError, instance_name
+
+from . import PROJECT_ROOT
+from .errors import ConfigError, located
+from .scene import is_scene_ref
+from .sensors import NoiseModel
+
+TOP_KEYS = {"name", "description", "seeds", "time_limit", "defaults", "experiment"}
+EXP_KEYS = {"name", "scenes", "logs", "datasets", "estimators", "params", "seeds", "sensor", "noise", "odom_noise",
+            "max_frames", "time_limit", "resolution", "description"}
+DEFAULT_KEYS = EXP_KEYS - {"name", "scenes", "logs", "datasets", "estimators", "description"}
+
+
+def suites_dir() -> Path:
+    return Path(os.environ.get("FASTSLAM_BENCH_SUITES", PROJECT_ROOT / "suites"))
+
+
+@dataclass(frozen=True)
+class DataSpec:
+    kind: str  # scene | log | file
+    ref: str
+    sensor: str | None = None
+    noise: str | None = None
+    odom_noise: float = 1.0
+    max_frames: int | None = None
+    resolution: float = 0.05  # logs only
+
+    @property
+    def label(self) -> str:
+        return Path(self.ref).name.split(".")[0] if self.kind != "scene" else Path(self.ref).stem if self.ref.endswith(".toml") else self.ref
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    suite: str
+    experiment: str
+    estimator: str
+    params: tuple  # sorted (key, value) pairs
+    data: DataSpec
+    seed: int
+    time_limit: float = 0.0  # seconds; 0 = none
+
+    @property
+    def name(self) -> str:
+        return instance_name(self.estimator, dict(self.params))
+
+    def params_dict(self) -> dict:
+        return nest_params(dict(self.params))
+
+    def key(self) -> dict:
+        d = asdict(self)
+        d.pop("suite")
+        d.pop("experiment")
+        d.pop("time_limit")
+        d["params"] = [list(p) for p in self.params]
+        return d
+
+    def run_id(self, code_version: str) -> str:
+        blob = json.dumps({"spec": self.key(), "code": code_version}, sort_keys=True, default=str)
+        return hashlib.sha1(blob.encode()).hexdigest()[:16]
+
+
+@dataclass
+class Suite:
+    name: str
+    description: str
+    path: Path
+    runs: list = field(default_factory=list)
+
+
+def normalise_params(entry, params: dict) -> dict:
+    """Parameter values as the estimator's Config reads them (CLI strings coerced: "20" -> 20),
+    so that the same run written two ways gets the same id. Raises RegistryError."""
+    cfg = entry.make_config(**nest_params(params))
+    out = {}
+    for k, v in params.items():
+        out[k] = getattr(cfg, k) if "." not in k and hasattr(cfg, k) else v
+    return out
+
+
+def nest_params(flat: dict) -> dict:
+    """``optimiser.iterations=20`` -> ``optimiser_params={"iterations": 20}``."""
+    out = {}
+    for k, v in flat.items():
+        if "." in k:
+            head, tail = k.split(".", 1)
+            out.setdefault(f"{head}_params", {})[tail] = v
+        else:
+            out[k] = v
+    return out
+
+
+_EST_RE = re.compile(r"^\s*([A-Za-z0-9_.\-]+)\s*(?:\[(.*)\])?\s*$")
+
+
+def parse_estimator(text: str) -> tuple[str, dict]:
+    """``kiss-icp[odometry_guess=true,voxel_size=0.1]`` -> (name, params)."""
+    m = _EST_RE.match(text)
+    if not m:
+        raise ConfigError(f"cannot read estimator {text!r} (write NAME or NAME[key=value,...])")
+    params = {}
+    if m.group(2):
+        for part in m.group(2).split(","):
+            if not part.strip():
+                continue
+            k, eq, v = part.partition("=")
+            if not eq:
+                raise ConfigError(f"estimator {text!r}: parameter {part!r} needs key=value")
+            params[k.strip()] = v.strip()
+    return m.group(1), params
+
+
+def resolve_suite_path(name_or_path) -> Path:
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        if not p.exists():
+            raise ConfigError(located(p, None, "suite file not found"))
+        return p
+    cand = suites_dir() / f"{name_or_path}.toml"
+    if not cand.exists():
+        known = ", ".join(sorted(q.stem for q in suites_dir().glob("*.toml")))
+        raise ConfigError(f"unknown suite {str(name_or_path)!r} (known: {known}; or give a path to a .toml file)")
+    return cand
+
+
+def _as_list(v):
+    return v if isinstance(v, list) else [v]
+
+
+def load_suite(name_or_path) -> Suite:
+    path = resolve_suite_path(name_or_path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(located(path, None, f"not valid TOML: {e}")) from None
+    for k in data:
+        if k not in TOP_KEYS:
+            raise ConfigError(located(path, k, f"unknown key (allowed: {', '.join(sorted(TOP_KEYS))})"))
+    exps = data.get("experiment")
+    if not isinstance(exps, list) or not exps:
+        raise ConfigError(located(path, "experiment", "give at least one [[experiment]] table"))
+    defaults = data.get("defaults", {})
+    if not isinstance(defaults, dict):
+        raise ConfigError(located(path, "defaults", "expected a table"))
+    for k in defaults:
+        if k not in DEFAULT_KEYS:
+            raise ConfigError(located(path, f"defaults.{k}", f"unknown key (allowed: {', '.join(sorted(DEFAULT_KEYS))})"))
+    top_seeds = data.get("seeds", [0])
+    top_limit = data.get("time_limit", 0)
+    name = data.get("name", path.stem)
+    suite = Suite(name=name, description=data.get("description", ""), path=path)
+    for n, exp in enumerate(exps):
+        where = f"experiment[{n}]"
+        if not isinstance(exp, dict):
+            raise ConfigError(located(path, where, "expected a table"))
+        for k in exp:
+            if k not in EXP_KEYS:
+                raise ConfigError(located(path, f"{where}.{k}", f"unknown key (allowed: {', '.join(sorted(EXP_KEYS))})"))
+        e = {**defaults, **exp}
+        if "params" in defaults and "params" in exp:
+            e["params"] = {**defaults["params"], **exp["params"]}
+        suite.runs.extend(_expand(path, where, name, e, top_seeds, top_limit))
+    return suite
+
+
+def _expand(path, where, suite_name, e, top_seeds, top_limit):
+    ename = e.get("name", where)
+    sources = []
+    for key, kind in (("scenes", "scene"), ("logs", "log"), ("datasets", "file")):
+        for ref in _as_list(e.get(key, [])):
+            if not isinstance(ref, str):
+                raise ConfigError(located(path, f"{where}.{key}", f"expected names or paths, got {ref!r}"))
+            if kind == "scene" and not is_scene_ref(ref):
+                raise ConfigError(located(path, f"{where}.{key}", f"unknown scene {ref!r}"))
+            if kind != "scene":
+                p = Path(ref)
+                if not p.is_absolute():
+                    p = (path.parent / p).resolve() if (path.parent / p).exists() else (PROJECT_ROOT / p).resolve()
+                ref = str(p)
+            sources.append((kind, ref))
+    if not sources:
+        raise ConfigError(located(path, where, "give scenes, logs or datasets"))
+    ests = e.get("estimators")
+    if not isinstance(ests, list) or not ests:
+        raise ConfigError(located(path, f"{where}.estimators", "give a non-empty list of estimator names"))
+    seeds = e.get("seeds", top_seeds)
+    if not isinstance(seeds, list) or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds) or not seeds:
+        raise ConfigError(located(path, f"{where}.seeds", "expected a non-empty list of integers"))
+    grid = e.get("params", {})
+    if not isinstance(grid, dict):
+        raise ConfigError(located(path, f"{where}.params", "expected a table of parameter values or lists"))
+    noises = _as_list(e.get("noise", None))
+    for nz in noises:
+        if nz is not None:
+            try:
+                NoiseModel.parse(nz)
+            except ConfigError as err:
+                raise ConfigError(located(path, f"{where}.noise", str(err))) from None
+    sensor = e.get("sensor")
+    if sensor is not None:
+        from .sensors import get_profile
+
+        try:
+            get_profile(sensor)
+        except ConfigError as err:
+            raise ConfigError(located(path, f"{where}.sensor", str(err))) from None
+    odom = e.get("odom_noise", 1.0)
+    maxf = e.get("max_frames")
+    limit = float(e.get("time_limit", top_limit) or 0)
+    res = float(e.get("resolution", 0.05))
+    used = set()
+    specs = []
+    for est_text in ests:
+        if not isinstance(est_text, str):
+            raise ConfigError(located(path, f"{where}.estimators", f"expected names, got {est_text!r}"))
+        try:
+            name, inline = parse_estimator(est_text)
+            entry = ESTIMATORS.get(name)
+        except (ConfigError, RegistryError) as err:
+            raise ConfigError(located(path, f"{where}.estimators", str(err))) from None
+        fields = set(entry.defaults())
+        applicable = {k: _as_list(v) for k, v in grid.items() if k.split(".")[0] in fields or
+                      (k.split(".")[0] + "_params") in fields}
+        used |= set(applicable)
+        keys = sorted(applicable)
+        for combo in itertools.product(*(applicable[k] for k in keys)):
+            params = dict(inline)
+            params.update(dict(zip(keys, combo)))
+            try:
+                params = normalise_params(entry, params)
+            except RegistryError as err:
+                raise ConfigError(located(path, f"{where}.estimators", str(err))) from None
+            for (kind, ref), nz, seed in itertools.product(sources, noises, seeds):
+                ds = DataSpec(kind=kind, ref=ref, sensor=sensor if kind == "scene" else None,
+                              noise=nz if kind == "scene" else None, odom_noise=float(odom),
+                              max_frames=int(maxf) if maxf else None, resolution=res)
+                specs.append(RunSpec(suite=suite_name, experiment=ename, estimator=name,
+                                     params=tuple(sorted((k, _freeze(v)) for k, v in params.items())),
+                                     data=ds, seed=int(seed), time_limit=limit))
+    unused = set(grid) - used
+    if unused:
+        k = sorted(unused)[0]
+        raise ConfigError(located(path, f"{where}.params.{k}", "no estimator of this experiment has this parameter"))
+    return specs
+
+
+def _freeze(v):
+    if isinstance(v, list):
+        return tuple(v)
+    if isinstance(v, float) and math.isfinite(v) and v.is_integer():
+        return v
+    return v

@@ -1,0 +1,112 @@
+import json
+from html.parser import HTMLParser
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from bench.report import fmt_ci, mean_ci, render_report
+from bench.runner import load_results, run_specs
+from bench.suites import load_suite
+from conftest import ROOT
+
+SUITE = """name = "mini"
+seeds = [0, 1, 2]
+[defaults]
+sensor = "sparse"
+max_frames = 20
+[[experiment]]
+name = "main"
+scenes = ["scene_1"]
+estimators = ["fastslam", "fastslam-pso", "fastslam-de", "odometry", "test-failing"]
+params = { particles = 5 }
+[[experiment]]
+name = "sweep"
+scenes = ["scene_1"]
+estimators = ["fastslam", "fastslam-pso"]
+params = { particles = [5, 8] }
+"""
+
+
+@pytest.fixture(scope="module")
+def rendered(tmp_path_factory):
+    from bench.runner import load_plugin
+
+    plugin = str(ROOT / "tests" / "plugins" / "failing_estimator.py")
+    load_plugin(plugin)
+    d = tmp_path_factory.mktemp("rep")
+    (d / "mini.toml").write_text(SUITE)
+    run_specs(load_suite(d / "mini.toml").runs, d / "res", jobs=1, progress=False, plugins=(plugin,))
+    rep = render_report(d / "res", d / "report", title="mini")
+    return d, rep
+
+
+class Refs(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.imgs, self.tags = [], []
+
+    def handle_starttag(self, tag, attrs):
+        self.tags.append(tag)
+        if tag == "img":
+            self.imgs.append(dict(attrs).get("src", ""))
+
+
+def test_report_renders_markdown_and_html_with_every_figure(rendered):
+    d, rep = rendered
+    md = rep["markdown"].read_text()
+    refs = [line.split("](")[1].split(")")[0] for line in md.splitlines() if line.startswith("![")]
+    assert len(refs) >= 6
+    for r in refs:
+        assert (rep["out"] / r).exists(), r
+    for needed in ("fig1_scenes", "fig2_scene_1_maps", "fig3_scene_1_xy", "fig8_scene_1_sweep", "fig10_scene_1_maps_by_N", "fig_degeneration"):
+        assert any(needed in r for r in refs), needed
+    parser = Refs()
+    parser.feed(rep["html"].read_text())
+    assert "table" in parser.tags and len(parser.imgs) == len(refs)
+    for src in parser.imgs:
+        assert src.startswith("data:image/png;base64,") and len(src) > 1000  # self-contained, no broken reference
+    assert "Table 1" in md and "Claims of the paper" in md
+
+
+def test_numbers_in_the_tables_equal_the_results(rendered):
+    d, rep = rendered
+    df = load_results(d / "res")
+    md = rep["markdown"].read_text()
+    ok = df[(df["status"] == "ok") & (df["experiment"] == "main")]
+    for run, g in ok.groupby("run"):
+        cell = fmt_ci(g["ate_rmse"])
+        m, lo, hi, n = mean_ci(g["ate_rmse"])
+        assert n == 3
+        assert m == pytest.approx(g["ate_rmse"].mean())
+        assert f"{g['ate_rmse'].mean():.3f}" in cell
+        assert cell in md, (run, cell)
+    t1 = ok[ok["estimator"] == "fastslam-pso"]["mapping_s"].mean() / ok[ok["estimator"] == "fastslam"]["mapping_s"].mean()
+    assert f"| {t1:.2f} " in md or f"{t1:.2f}" in md
+
+
+def test_failed_runs_are_marked_not_dropped(rendered):
+    d, rep = rendered
+    md = rep["markdown"].read_text()
+    assert "Runs that did not finish" in md
+    assert md.count("FAILED (failed)") == 3  # three seeds of the failing estimator
+    assert "deliberate failure" in md
+    assert "class='failed'" in rep["html"].read_text()
+
+
+def test_report_regenerates_from_its_own_compact_results(rendered, tmp_path):
+    d, rep = rendered
+    again = render_report(rep["out"], tmp_path / "again", title="mini")
+    a = rep["markdown"].read_text().split("\n", 3)[3]
+    b = again["markdown"].read_text().split("\n", 3)[3]
+    strip = lambda s: "\n".join(l for l in s.splitlines() if "Rendered" not in l)  # noqa: E731
+    assert strip(a) == strip(b)
+    assert again["figures"] == rep["figures"]
+
+
+def test_report_cli_on_a_bad_folder(tmp_path, capsys):
+    from conftest import run_cli
+
+    rc, out, err = run_cli(capsys, "report", tmp_path / "nothing")
+    assert rc == 2 and "no results" in err and len(err.strip().splitlines()) == 1

@@ -1,0 +1,202 @@
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from bench.errors import ConfigError
+from bench.runner import ResultStore, code_version, load_results, run_specs
+from bench.suites import load_suite
+from conftest import ROOT, run_cli
+
+PLUGIN = str(ROOT / "tests" / "plugins" / "failing_estimator.py")
+
+TINY = """name = "tiny"
+seeds = [0, 1]
+[defaults]
+sensor = "sparse"
+max_frames = 25
+[[experiment]]
+name = "main"
+scenes = ["scene_1"]
+estimators = ["fastslam", "fastslam-pso", "odometry", "ekf-slam"]
+params = { particles = [4, 6] }
+"""
+
+
+@pytest.fixture
+def tiny_suite(tmp_path):
+    p = tmp_path / "tiny.toml"
+    p.write_text(TINY)
+    return p
+
+
+def test_suite_expansion_and_names(tiny_suite):
+    s = load_suite(tiny_suite)
+    names = sorted({r.name for r in s.runs})
+    assert names == ["ekf-slam", "fastslam-pso[particles=4]", "fastslam-pso[particles=6]", "fastslam[particles=4]",
+                     "fastslam[particles=6]", "odometry"]
+    assert len(s.runs) == (4 + 2) * 2  # grid applies only where the parameter exists
+    ids = {r.run_id(code_version()) for r in s.runs}
+    assert len(ids) == len(s.runs)
+
+
+@pytest.mark.parametrize("edit, key", [
+    (lambda t: t.replace('name = "main"', 'name = "main"\nestimatorz = []'), "experiment[0].estimatorz"),
+    (lambda t: t.replace("seeds = [0, 1]", "seeds = [0, 1]\ncolour = 1"), "colour"),
+    (lambda t: t.replace('"odometry"', '"odometri"'), "experiment[0].estimators"),
+    (lambda t: t.replace("particles = [4, 6]", "particlez = [4, 6]"), "experiment[0].params.particlez"),
+    (lambda t: t.replace('sensor = "sparse"', 'sensor = "sonar"'), "sensor"),
+    (lambda t: t.replace('scenes = ["scene_1"]', 'scenes = ["scene_9"]'), "experiment[0].scenes"),
+    (lambda t: t.replace("[defaults]", "[defaults]\nspeed = 3"), "defaults.speed"),
+])
+def test_malformed_suite_is_a_one_line_error(tmp_path, capsys, edit, key):
+    p = tmp_path / "bad.toml"
+    p.write_text(edit(TINY))
+    with pytest.raises(ConfigError, match=key.replace("[", r"\[").replace("]", r"\]")):
+        load_suite(p)
+    rc, out, err = run_cli(capsys, "run", p, "-o", tmp_path / "res", "--no-report", "-q")
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and str(p) in err and "Traceback" not in err
+
+
+def test_run_writes_records_and_artefacts_and_resumes(tiny_suite, tmp_path):
+    s = load_suite(tiny_suite)
+    out = tmp_path / "res"
+    summary = run_specs(s.runs, out, jobs=1, progress=False)
+    assert summary["ok"] == len(s.runs)
+    df = load_results(out)
+    assert len(df) == len(s.runs) and df["run_id"].is_unique
+    r = df[df["estimator"] == "fastslam"].iloc[0]
+    d = out / "runs" / r["run_id"]
+    for f in ("record.json", "trajectory.tum", "online.tum", "map.pgm", "map.yaml", "own_map.pgm", "diagnostics.csv"):
+        assert (d / f).exists(), f
+    diag = pd.read_csv(d / "diagnostics.csv")
+    assert {"ess", "distinct", "t_step"} <= set(diag.columns) and len(diag) == 25
+    assert np.isfinite(df["ate_rmse"]).all() and (df["frames"] == 25).all()
+    assert "p_particles" in df
+    again = run_specs(s.runs, out, jobs=1, progress=False)
+    assert again["skipped_done"] == len(s.runs) and again["ok"] == 0
+
+
+def test_failing_estimator_is_recorded_and_the_suite_completes(tmp_path):
+    from bench.runner import load_plugin
+
+    load_plugin(PLUGIN)
+    p = tmp_path / "f.toml"
+    p.write_text(TINY.replace('"ekf-slam"', '"ekf-slam", "test-failing"'))
+    s = load_suite(p)
+    out = tmp_path / "res"
+    summary = run_specs(s.runs, out, jobs=2, progress=False, plugins=(PLUGIN,))
+    df = load_results(out)
+    bad = df[df["estimator"] == "test-failing"]
+    assert len(bad) == 2 and (bad["status"] == "failed").all()
+    assert bad["error"].str.contains("deliberate failure").all()
+    assert (out / "runs" / bad.iloc[0]["run_id"] / "traceback.txt").read_text().count("RuntimeError") >= 1
+    assert summary["failed"] == 2 and summary["ok"] == len(s.runs) - 2
+    assert (df[df["estimator"] != "test-failing"]["status"] == "ok").all()
+
+
+def test_time_limit_is_enforced(tmp_path):
+    from bench.runner import execute
+    from bench.suites import DataSpec, RunSpec
+
+    spec = RunSpec("t", "t", "fastslam", (("particles", 30),), DataSpec("scene", "scene_2", "lidar-2d"), 0, time_limit=0.5)
+    rec = execute(spec)["record"]
+    assert rec["status"] == "timeout" and "time limit" in rec["error"]
+
+
+def test_sigkill_then_resume_gives_exactly_the_full_set(tiny_suite, tmp_path):
+    out = tmp_path / "res"
+    cmd = [sys.executable, "-m", "bench.cli", "run", str(tiny_suite), "-o", str(out), "--no-report", "-q", "--jobs", "1"]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        n = len(list((out / "runs").glob("*/record.json"))) if (out / "runs").exists() else 0
+        if n >= 3:
+            break
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    partial = ResultStore(out).done()
+    s = load_suite(tiny_suite)
+    assert 3 <= len(partial) < len(s.runs), len(partial)
+    # every record present is whole
+    for p in (out / "runs").glob("*/record.json"):
+        json.loads(p.read_text())
+    subprocess.run(cmd, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    df = load_results(out)
+    expected = {r.run_id(code_version()) for r in s.runs}
+    assert set(df["run_id"]) == expected and df["run_id"].is_unique
+    assert (df["status"] == "ok").all()
+    assert not list((out / "runs").glob(".tmp-*/record.json"))
+
+
+def test_dask_path_gives_the_same_results_as_the_local_path(tiny_suite, tmp_path):
+    from distributed import Client, LocalCluster
+
+    s = load_suite(tiny_suite)
+    specs = [r for r in s.runs if r.seed == 0]
+    run_specs(specs, tmp_path / "local", jobs=1, progress=False)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl, Client(cl) as client:
+        run_specs(specs, tmp_path / "dask", scheduler=client, progress=False)
+    a = load_results(tmp_path / "local").set_index("run_id").sort_index()
+    b = load_results(tmp_path / "dask").set_index("run_id").sort_index()
+    assert list(a.index) == list(b.index)
+    for col in ("ate_rmse", "rpe_trans_rmse", "iou", "final_error", "ess_frac_mean", "landmark_rmse"):
+        if col in a:
+            assert np.allclose(a[col].astype(float), b[col].astype(float), equal_nan=True), col
+    for rid in a.index:
+        ta = (tmp_path / "local" / "runs" / rid / "trajectory.tum").read_text()
+        tb = (tmp_path / "dask" / "runs" / rid / "trajectory.tum").read_text()
+        assert ta == tb
+
+
+def test_skipped_runs_state_the_reason(tmp_path, shared_data):
+    from bench.runner import execute
+    from bench.suites import DataSpec, RunSpec
+
+    spec = RunSpec("t", "t", "ekf-slam", (), DataSpec("log", str(shared_data / "real" / "aces.raw.log.gz")), 0)
+    rec = execute(spec)["record"]
+    assert rec["status"] == "skipped" and "landmarks" in rec["error"]
+
+
+def test_real_log_scored_on_relations(shared_data):
+    from bench.runner import execute
+    from bench.suites import DataSpec, RunSpec
+
+    spec = RunSpec("t", "t", "odometry", (), DataSpec("log", str(shared_data / "real" / "aces.raw.log.gz")), 0)
+    rec = execute(spec)["record"]
+    assert rec["status"] == "ok" and rec["relations"] == 1279
+    assert rec["rel_trans_mean"] == pytest.approx(0.55, abs=0.1)  # the published odometry figure for ACES
+
+
+def test_slam_and_evaluate_commands(tmp_path, capsys):
+    rc, out, err = run_cli(capsys, "slam", "scene_1", "-e", "fastslam[particles=5]", "--sensor", "sparse", "--max-frames", "30",
+                           "-o", tmp_path / "s", "--json")
+    assert rc == 0, err
+    rec = json.loads(out)
+    assert rec["status"] == "ok" and rec["frames"] == 30
+    run = next((tmp_path / "s" / "runs").iterdir())
+    rc, out, err = run_cli(capsys, "evaluate", run / "ground_truth.tum", run / "trajectory.tum", "--align", "none", "--json")
+    assert rc == 0, err
+    ev = json.loads(out)
+    assert ev["ate"]["rmse"] == pytest.approx(rec["ate_rmse"], abs=1e-6)
+    assert ev["rpe_translation"]["rmse"] == pytest.approx(rec["rpe_trans_rmse"], abs=1e-6)
+    rc, out, err = run_cli(capsys, "estimators", "--json")
+    names = {r["name"] for r in json.loads(out)}
+    assert {"fastslam", "fastslam-pso", "fastslam-de", "ekf-slam", "kiss-icp", "odometry", "pso", "de", "none"} <= names
+
+
+def test_cli_plugin_option_registers_a_user_optimiser(tmp_path, capsys):
+    rc, out, err = run_cli(capsys, "slam", "scene_1", "-e", "fastslam", "-p", "particles=5", "-p", "optimiser=random-search",
+                           "-p", "optimiser.samples=2", "--plugin", ROOT / "examples" / "random_search.py", "--sensor", "sparse",
+                           "--max-frames", "20", "-o", tmp_path / "s", "--json")
+    assert rc == 0, err
+    assert json.loads(out)["status"] == "ok"
