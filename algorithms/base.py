@@ -52,3 +52,16 @@ class Estimator:
     def covariance(self) -> np.ndarray | None:
         """Pose covariance (3, 3) of the last step, where the estimator has one."""
         return None
+
+
+def ancestral_path(hist_poses: list, hist_parent: list, last: int) -> np.ndarray:
+    """A particle filter's trajectory (T, 3) for particle ``last`` of the final step, walking back
+    through the parents recorded at each step (``hist_parent[k][i]``: the index at step k-1 of
+    particle i at step k)."""
+    T = len(hist_poses)
+    out = np.empty((T, 3))
+    j = int(last)
+    for k in range(T - 1, -1, -1):
+        out[k] = hist_poses[k][j]
+        j = int(hist_parent[k][j])
+    return out

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .base import Estimator, MapEstimate
+from .base import Estimator, MapEstimate, ancestral_path
 from .kernels import scoring as sc
 from .kernels.motion import log_motion_density_batch, sample_motion
 from .kernels.resample import low_variance
@@ -266,13 +266,7 @@ class GridFastSLAM(Estimator):
     # ------------------------------------------------------------------ results
     def trajectory(self) -> np.ndarray:
         """The best particle's ancestral path (T, 3)."""
-        T = len(self.hist_poses)
-        out = np.empty((T, 3))
-        j = self.best
-        for k in range(T - 1, -1, -1):
-            out[k] = self.hist_poses[k][j]
-            j = int(self.hist_parent[k][j])
-        return out
+        return ancestral_path(self.hist_poses, self.hist_parent, self.best)
 
     def map(self) -> MapEstimate:
         return MapEstimate(prob=self.maps.probability(self.best), spec=self.spec)

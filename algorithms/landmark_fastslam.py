@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .base import Estimator, MapEstimate
+from .base import Estimator, MapEstimate, ancestral_path
 from .kernels.landmarks import score_landmark_poses, update_landmarks
 from .kernels.motion import log_motion_density_batch, sample_motion
 from .kernels.resample import low_variance
@@ -157,13 +157,7 @@ class LandmarkFastSLAM(Estimator):
         return estimate
 
     def trajectory(self) -> np.ndarray:
-        T = len(self.hist_poses)
-        out = np.empty((T, 3))
-        j = self.best
-        for k in range(T - 1, -1, -1):
-            out[k] = self.hist_poses[k][j]
-            j = int(self.hist_parent[k][j])
-        return out
+        return ancestral_path(self.hist_poses, self.hist_parent, self.best)
 
     def map(self) -> MapEstimate:
         b = self.best

@@ -107,6 +107,18 @@ class PSO(PoseOptimiser):
         return OptimiseResult(pbest, f0, pbest_f, evals)
 
 
+def _three_partners(n, idx, rng):
+    """For each i, three distinct indices in [0, n) other than i (redraws only the clashing rows)."""
+    r = rng.integers(0, n - 1, size=(n, 3))
+    bad = np.ones(n, dtype=bool)
+    while True:
+        bad = (r[:, 0] == r[:, 1]) | (r[:, 0] == r[:, 2]) | (r[:, 1] == r[:, 2])
+        if not bad.any():
+            break
+        r[bad] = rng.integers(0, n - 1, size=(int(bad.sum()), 3))
+    return r + (r >= idx[:, None])
+
+
 @OPTIMISERS.register("de", "differential evolution DE/rand/1/bin with scale F and crossover CR; greedy selection")
 class DifferentialEvolution(PoseOptimiser):
     @dataclass
@@ -136,8 +148,7 @@ class DifferentialEvolution(PoseOptimiser):
         idx = np.arange(n)
         for _ in range(c.iterations):
             # three distinct partners, all different from i
-            r = np.argsort(rng.random((n, n - 1)), axis=1)[:, :3]
-            r += r >= idx[:, None]
+            r = _three_partners(n, idx, rng)
             mutant = x[r[:, 0]] + c.F * pose_diff(x[r[:, 1]], x[r[:, 2]])
             cross = rng.random((n, 3)) < c.CR
             cross[idx, rng.integers(0, 3, size=n)] = True

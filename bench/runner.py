@@ -366,6 +366,7 @@ def run_specs(specs, out, jobs: int | None = None, scheduler: str | None = None,
             continue
         seen.add(rid)
         todo.append((rid, s))
+    todo.sort(key=lambda item: -_cost(item[1]))  # longest first: the pool's tail stays short
     summary = {"total": len(specs), "skipped_done": len(specs) - len(todo), "ok": 0, "failed": 0, "skipped": 0, "timeout": 0}
     if not todo:
         return summary
@@ -394,6 +395,33 @@ def run_specs(specs, out, jobs: int | None = None, scheduler: str | None = None,
     finally:
         bar.close()
     return summary
+
+
+_FRAMES: dict = {}
+
+
+def _cost(spec) -> float:
+    """A rough relative cost of a run (frames x particles) for scheduling longest runs first."""
+    d = spec.data
+    if d.ref not in _FRAMES:
+        n = 1000.0
+        if d.kind == "scene":
+            try:
+                from .scene import load_scene
+
+                n = float(load_scene(d.ref).steps + 1)
+            except BenchError:
+                pass
+        elif d.kind == "log":
+            n = 10000.0
+        _FRAMES[d.ref] = n
+    frames = min(_FRAMES[d.ref], d.max_frames or math.inf)
+    particles = dict(spec.params).get("particles", 1)
+    try:
+        particles = float(particles)
+    except (TypeError, ValueError):
+        particles = 1.0
+    return frames * max(particles, 1.0)
 
 
 def _run_pool(todo, jobs, record, plugins):

@@ -319,3 +319,16 @@ def test_update_gating_skips_small_motions():
     est, poses = run("fastslam", ds, particles=5, linear_update=0.5, angular_update=0.5)
     assert 1 <= est.updates <= 30 * 0.2 / 0.5 + 2
     assert np.isfinite(poses).all()
+
+
+def test_de_partners_are_three_distinct_others():
+    from algorithms.optimisers import _three_partners
+
+    rng = np.random.default_rng(0)
+    for n in (4, 5, 30):
+        idx = np.arange(n)
+        for _ in range(200):
+            r = _three_partners(n, idx, rng)
+            assert r.min() >= 0 and r.max() < n
+            assert (r != idx[:, None]).all()
+            assert ((r[:, 0] != r[:, 1]) & (r[:, 0] != r[:, 2]) & (r[:, 1] != r[:, 2])).all()

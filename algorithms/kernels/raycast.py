@@ -6,17 +6,11 @@ from numba import njit, prange
 
 
 @njit(cache=True, inline="always")
-def _cast_one(occ, ox, oy, res, x, y, ca, sa, max_range):
-    rows, cols = occ.shape
-    px = (x - ox) / res
-    py = (y - oy) / res
+def dda_init(px, py, ca, sa):
+    """Start of an Amanatides & Woo traversal from (px, py) (cell units) along (ca, sa):
+    (i, j, step_i, step_j, t_max_x, t_max_y, t_delta_x, t_delta_y)."""
     j = int(np.floor(px))
     i = int(np.floor(py))
-    if i < 0 or j < 0 or i >= rows or j >= cols:
-        return max_range
-    if occ[i, j]:
-        return 0.0
-    maxc = max_range / res
     if ca > 0.0:
         step_j = 1
         tmx = (j + 1 - px) / ca
@@ -41,6 +35,22 @@ def _cast_one(occ, ox, oy, res, x, y, ca, sa, max_range):
         step_i = 0
         tmy = np.inf
         tdy = np.inf
+    return i, j, step_i, step_j, tmx, tmy, tdx, tdy
+
+
+@njit(cache=True, inline="always")
+def _cast_one(occ, ox, oy, res, x, y, ca, sa, max_range):
+    rows, cols = occ.shape
+    px = (x - ox) / res
+    py = (y - oy) / res
+    j = int(np.floor(px))
+    i = int(np.floor(py))
+    if i < 0 or j < 0 or i >= rows or j >= cols:
+        return max_range
+    if occ[i, j]:
+        return 0.0
+    maxc = max_range / res
+    i, j, step_i, step_j, tmx, tmy, tdx, tdy = dda_init(px, py, ca, sa)
     while True:
         if tmx < tmy:
             t = tmx

@@ -17,6 +17,7 @@ import numpy as np
 from numba import njit, prange
 
 from .motion import _wrap, decompose, log_motion_density, motion_stds
+from .raycast import dda_init
 from .tilemap import TILE_MASK, TILE_SHIFT, tile_get
 
 # indices into the model parameter array
@@ -33,17 +34,10 @@ def _cast_tiles(pool, table, p, x, y, c, s, mp):
     max_range = mp[MAXR]
     px = (x - ox) / res
     py = (y - oy) / res
-    j = int(np.floor(px))
-    i = int(np.floor(py))
+    i, j, step_i, step_j, tmx, tmy, tdx, tdy = dda_init(px, py, c, s)
     if tile_get(pool, table, p, i, j, rows, cols) > 0:
         return 0.0
     maxc = max_range / res
-    step_j = 1 if c > 0 else -1
-    step_i = 1 if s > 0 else -1
-    tmx = ((j + 1 - px) / c) if c > 0 else (((px - j) / -c) if c < 0 else np.inf)
-    tmy = ((i + 1 - py) / s) if s > 0 else (((py - i) / -s) if s < 0 else np.inf)
-    tdx = abs(1.0 / c) if c != 0 else np.inf
-    tdy = abs(1.0 / s) if s != 0 else np.inf
     while True:
         if tmx < tmy:
             t = tmx

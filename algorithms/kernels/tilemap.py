@@ -16,6 +16,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from .raycast import dda_init
+
 TILE_SHIFT = 4
 TILE = 1 << TILE_SHIFT
 TILE_MASK = TILE - 1
@@ -35,37 +37,11 @@ def trace_beam(px, py, ca, sa, dist, buf_i, buf_j):
     Writes the crossed cells in order into ``buf_i``/``buf_j`` (start and end cell included) and
     returns their count (capped at the buffer length).
     """
-    j = int(np.floor(px))
-    i = int(np.floor(py))
-    n = 0
+    i, j, step_i, step_j, tmx, tmy, tdx, tdy = dda_init(px, py, ca, sa)
     cap = buf_i.shape[0]
     buf_i[0] = i
     buf_j[0] = j
     n = 1
-    if ca > 0.0:
-        step_j = 1
-        tmx = (j + 1 - px) / ca
-        tdx = 1.0 / ca
-    elif ca < 0.0:
-        step_j = -1
-        tmx = (px - j) / (-ca)
-        tdx = -1.0 / ca
-    else:
-        step_j = 0
-        tmx = np.inf
-        tdx = np.inf
-    if sa > 0.0:
-        step_i = 1
-        tmy = (i + 1 - py) / sa
-        tdy = 1.0 / sa
-    elif sa < 0.0:
-        step_i = -1
-        tmy = (py - i) / (-sa)
-        tdy = -1.0 / sa
-    else:
-        step_i = 0
-        tmy = np.inf
-        tdy = np.inf
     while n < cap:
         if tmx < tmy:
             if tmx > dist:
@@ -184,32 +160,7 @@ def integrate_scans(pool, table, refcnt, poses, ranges, ca, sa, ox, oy, res, row
             dist = length / res
             ca_ = c * ca[b] - s * sa[b]
             sa_ = s * ca[b] + c * sa[b]
-            j = int(np.floor(px))
-            i = int(np.floor(py))
-            if ca_ > 0.0:
-                step_j = 1
-                tmx = (j + 1 - px) / ca_
-                tdx = 1.0 / ca_
-            elif ca_ < 0.0:
-                step_j = -1
-                tmx = (px - j) / (-ca_)
-                tdx = -1.0 / ca_
-            else:
-                step_j = 0
-                tmx = np.inf
-                tdx = np.inf
-            if sa_ > 0.0:
-                step_i = 1
-                tmy = (i + 1 - py) / sa_
-                tdy = 1.0 / sa_
-            elif sa_ < 0.0:
-                step_i = -1
-                tmy = (py - i) / (-sa_)
-                tdy = -1.0 / sa_
-            else:
-                step_i = 0
-                tmy = np.inf
-                tdy = np.inf
+            i, j, step_i, step_j, tmx, tmy, tdx, tdy = dda_init(px, py, ca_, sa_)
             cti = -1
             ctj = -1
             t = 0
