@@ -65,3 +65,33 @@ def ancestral_path(hist_poses: list, hist_parent: list, last: int) -> np.ndarray
         out[k] = hist_poses[k][j]
         j = int(hist_parent[k][j])
     return out
+
+
+@dataclass
+class WeightUpdate:
+    """One particle filter's normalisation and (maybe) resampling decision."""
+
+    w: np.ndarray  # normalised weights before resampling
+    ess: float  # effective sample size 1 / sum w^2
+    best: int  # index of the highest weight, before resampling
+    idx: np.ndarray | None  # resampling indices, None when not resampled
+    parent: np.ndarray  # parent of each particle after this step
+    distinct: int  # distinct parents after this step
+    logw: np.ndarray  # log weights to carry on
+    best_after: int  # index of (a copy of) the best particle after resampling
+
+
+def weigh_and_resample(logw: np.ndarray, threshold: float, rng: np.random.Generator) -> WeightUpdate:
+    """Normalise log weights; resample (low variance, one uniform draw from ``rng``) when
+    N_eff < threshold * N."""
+    from .kernels.resample import low_variance
+
+    n = len(logw)
+    w = np.exp(logw - logw.max())
+    w /= w.sum()
+    ess = 1.0 / float(np.sum(w * w))
+    best = int(np.argmax(w))
+    if ess < threshold * n:
+        idx = low_variance(w, float(rng.random()))
+        return WeightUpdate(w, ess, best, idx, idx, int(len(np.unique(idx))), np.zeros(n), int(np.argmax(idx == best)))
+    return WeightUpdate(w, ess, best, None, np.arange(n), n, np.log(np.maximum(w, 1e-300)), best)

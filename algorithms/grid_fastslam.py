@@ -26,10 +26,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .base import Estimator, MapEstimate, ancestral_path
+from .base import Estimator, MapEstimate, ancestral_path, weigh_and_resample
 from .kernels import scoring as sc
 from .kernels.motion import log_motion_density_batch, sample_motion
-from .kernels.resample import low_variance
 from .registry import ESTIMATORS, OPTIMISERS
 from .tilemaps import TiledMaps
 from .types import Frame, Setup
@@ -232,31 +231,21 @@ class GridFastSLAM(Estimator):
                                              self.prop_sigma, ranges, self.ca, self.sa, self.bidx, self.mp,
                                              o0, o1, self.alphas, self.lo, self.hi)
         self.logw += dlogw
-        self.logw -= self.logw.max()
-        w = np.exp(self.logw)
-        w /= w.sum()
-        ess = 1.0 / float(np.sum(w * w))
-        best = int(np.argmax(w))
-        estimate = new[best].copy()
+        wu = weigh_and_resample(self.logw, c.resample_threshold, rng)
+        w, ess = wu.w, wu.ess
+        estimate = new[wu.best].copy()
         maps.integrate(new, ranges, self.ca, self.sa, self.max_range, self.usable_range, self.min_range)
         mean = w @ new[:, :2]
         spread = float(np.sqrt(np.sum(w * np.sum((new[:, :2] - mean) ** 2, axis=1))))
-        resampled = ess < c.resample_threshold * N
-        parent = np.arange(N)
+        resampled = wu.idx is not None
         if resampled:
-            idx = low_variance(w, float(rng.random()))
-            maps.resample(idx)
-            new = new[idx]
-            self.logw = np.zeros(N)
-            parent = idx
-            best = int(np.argmax(idx == best))
-            distinct = int(len(np.unique(idx)))
-        else:
-            self.logw = np.log(np.maximum(w, 1e-300))
-            distinct = N
+            maps.resample(wu.idx)
+            new = new[wu.idx]
+        self.logw = wu.logw
+        distinct = wu.distinct
         self.poses = np.ascontiguousarray(new)
-        self.best = best
-        self._record(parent)
+        self.best = wu.best_after
+        self._record(wu.parent)
         diag.update(ess=ess, ess_frac=ess / N, distinct=distinct, resampled=bool(resampled), spread=spread,
                     match_ok=float(np.mean(ok)), map_tiles=maps.tiles_in_use, map_bytes=maps.bytes_in_use,
                     t_filter=time.perf_counter() - t0)

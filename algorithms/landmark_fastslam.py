@@ -14,10 +14,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .base import Estimator, MapEstimate, ancestral_path
+from .base import Estimator, MapEstimate, ancestral_path, weigh_and_resample
 from .kernels.landmarks import score_landmark_poses, update_landmarks
 from .kernels.motion import log_motion_density_batch, sample_motion
-from .kernels.resample import low_variance
 from .registry import ESTIMATORS, OPTIMISERS
 from .types import Frame, Setup
 
@@ -123,30 +122,22 @@ class LandmarkFastSLAM(Estimator):
         if len(sight):
             self.logw += update_landmarks(new, self.mu, self.sig, self.seen, self.count, sight, self.qr, self.qb,
                                           math.log(c.p_new), self.ml, math.log(c.gate))
-        self.logw -= self.logw.max()
-        w = np.exp(self.logw)
-        w /= w.sum()
-        ess = 1.0 / float(np.sum(w * w))
-        best = int(np.argmax(w))
-        estimate = new[best].copy()
-        parent = np.arange(N)
-        resampled = ess < c.resample_threshold * N
-        distinct = N
+        wu = weigh_and_resample(self.logw, c.resample_threshold, self.rng)
+        w, ess = wu.w, wu.ess
+        estimate = new[wu.best].copy()
+        resampled = wu.idx is not None
+        distinct = wu.distinct
+        parent = wu.parent
         if resampled:
-            idx = low_variance(w, float(self.rng.random()))
+            idx = wu.idx
             new = new[idx]
             self.mu = self.mu[idx]  # fancy indexing copies: no shared landmark arrays
             self.sig = self.sig[idx]
             self.seen = self.seen[idx]
             self.count = self.count[idx]
-            self.logw = np.zeros(N)
-            parent = idx
-            best = int(np.argmax(idx == best))
-            distinct = int(len(np.unique(idx)))
-        else:
-            self.logw = np.log(np.maximum(w, 1e-300))
+        self.logw = wu.logw
         self.poses = np.ascontiguousarray(new)
-        self.best = best
+        self.best = wu.best_after
         self.hist_poses.append(self.poses.copy())
         self.hist_parent.append(parent)
         mean = w @ new[:, :2] if not resampled else new[:, :2].mean(axis=0)

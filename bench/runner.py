@@ -9,6 +9,7 @@ running again skips what is done and re-runs what the code change may have chang
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -30,6 +31,7 @@ _CODE_FILES = ("algorithms", "bench/simulate.py", "bench/scene.py", "bench/senso
                "bench/carmen.py", "bench/metrics.py", "bench/runner.py", "bench/sources.py", "scenes")
 
 
+@functools.lru_cache(maxsize=1)
 def code_version() -> str:
     """Hash of the code and scene files that determine a run's result."""
     h = hashlib.sha1()
@@ -257,6 +259,7 @@ class ResultStore:
 
         rec = dict(payload["record"])
         rec["run_id"] = run_id
+        rec["code_version"] = code_version()
         rec["spec"] = json.dumps({**asdict(spec), "params": [list(p) for p in spec.params]}, default=str)
         self.runs.mkdir(parents=True, exist_ok=True)
         tmp = self.runs / f".tmp-{run_id}-{os.getpid()}"
