@@ -567,7 +567,6 @@ def comparisons(df) -> pd.DataFrame:
                              "significant (5 %)": "yes" if np.isfinite(p) and p < ALPHA else "no"})
     t = pd.DataFrame(rows)
     if not t.empty:
-        t = t.rename(columns=lambda c: c)
         t = t.fillna("")
     return t
 

@@ -8,7 +8,6 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
-import math
 import os
 import re
 import tomllib
@@ -262,8 +261,4 @@ def _expand(path, where, suite_name, e, top_seeds, top_limit):
 
 
 def _freeze(v):
-    if isinstance(v, list):
-        return tuple(v)
-    if isinstance(v, float) and math.isfinite(v) and v.is_integer():
-        return v
-    return v
+    return tuple(v) if isinstance(v, list) else v

@@ -182,15 +182,24 @@ def test_landmark_arrays_are_not_shared_after_resampling():
     before = est.mu.copy()
     est.mu[0, 0] += 5.0
     assert np.array_equal(est.mu[1:], before[1:])
-    # and the kernel's in-place update of one particle leaves the others alone
+    # the batched in-place kernel updates each particle's rows from that particle alone: a
+    # particle's result is the same whether its neighbours move or not
     from algorithms.kernels.landmarks import update_landmarks
 
-    mu, sig, seen = est.mu.copy(), est.sig.copy(), est.seen.copy()
-    lid = int(np.argmax(seen[0]))
-    sub = np.s_[:1]
-    update_landmarks(est.poses[sub], mu[sub], sig[sub], seen[sub], est.count[sub].copy(), np.array([[lid, 3.0, 0.2]]),
-                     0.01, 0.001, -3.0, False, -10.0)
-    assert np.array_equal(mu[1:], est.mu[1:])
+    lid = int(np.argmax(est.seen[0]))
+    z = np.array([[lid, 3.0, 0.2]])
+
+    def update(poses):
+        mu, sig, seen = est.mu.copy(), est.sig.copy(), est.seen.copy()
+        update_landmarks(poses, mu, sig, seen, est.count.copy(), z, 0.01, 0.001, -3.0, False, -10.0)
+        return mu, sig
+
+    base_mu, base_sig = update(est.poses.copy())
+    moved = est.poses.copy()
+    moved[0] += [0.5, -0.3, 0.2]
+    mu2, sig2 = update(moved)
+    assert not np.array_equal(mu2[0], base_mu[0])
+    assert np.array_equal(mu2[1:], base_mu[1:]) and np.array_equal(sig2[1:], base_sig[1:])
 
 
 # ----------------------------------------------------------------------------- determinism
@@ -298,7 +307,7 @@ def test_diagnostics_report_degeneration_numbers(low_noise_scene_1):
     assert d["fit_after_best"] >= d["fit_before_best"]
 
 
-def test_correct_weights_changes_weights_not_poses_of_the_move():
+def test_correct_weights_changes_the_outcome():
     ds = dataset_for("scene_1", seed=0, sensor="lidar-2d").truncated(15)
     _, a = run("fastslam-pso", ds, seed=4, particles=10)
     _, b = run("fastslam-pso", ds, seed=4, particles=10, correct_weights=True)
