@@ -53,6 +53,8 @@ class GridFastSLAM(Estimator):
         max_beams: int = 90  # beams used in likelihoods (evenly subsampled); the map uses all
         sigma: float = 0.0  # likelihood std (m); 0: max(range sigma, map resolution)
         window: int = 0  # likelihood-field search window (cells); 0: from sigma
+        subcell: bool = True  # a cell sits at the mean of the end points that hit it, not at its centre
+        front_check: bool = True  # match a beam only to cells seen from the free side
         z_hit: float = 0.95
         z_rand: float = 0.05
         z_short: float = 0.05
@@ -74,6 +76,7 @@ class GridFastSLAM(Estimator):
         occupy_prob: float = 0.9
         free_prob: float = 0.35
         resolution: float = 0.0  # 0: the setup map's resolution
+        motion_alphas: tuple = ()  # odometry noise (a1..a4, Probabilistic Robotics 5.4); empty: the dataset's
 
         def validate(self):
             if self.particles < 1:
@@ -129,6 +132,8 @@ class GridFastSLAM(Estimator):
         mp[sc.MODEL] = sc.MODEL_BEAM if c.model == "beam" else sc.MODEL_FIELD
         mp[sc.ZSHORT], mp[sc.LSHORT] = c.z_short, c.lambda_short
         mp[sc.GAIN] = c.gain
+        mp[sc.SUBCELL] = 1.0 if c.subcell else 0.0
+        mp[sc.FRONT] = 1.0 if c.front_check else 0.0
         self.mp = mp
         ps = np.array(c.proposal_sigma, float)
         if len(ps) != 3:
@@ -140,13 +145,17 @@ class GridFastSLAM(Estimator):
         eps = 1e-6
         self.lo = np.array([x0 + eps, y0 + eps, -math.pi])
         self.hi = np.array([x1 - eps, y1 - eps, math.pi])
-        self.alphas = np.array(setup.motion_alphas, float)
+        self.alphas = np.array(c.motion_alphas if len(c.motion_alphas) else setup.motion_alphas, float)
+        if self.alphas.shape != (4,) or (self.alphas < 0).any():
+            raise ValueError("motion_alphas needs 4 non-negative numbers (a1, a2, a3, a4)")
         N = c.particles
         self.maps = TiledMaps(spec, N, _logodds(c.free_prob), _logodds(c.occupy_prob))
         self.poses = np.tile(np.asarray(setup.initial_pose, float), (N, 1))
         self.logw = np.zeros(N)
         self.last_odom = None
         self.since_update = np.zeros(2)
+        self.anchor_poses = self.poses.copy()  # the particles' poses at the last filter update
+        self.anchor_odom = None  # the odometry reading at the last filter update
         self.hist_poses: list[np.ndarray] = []
         self.hist_parent: list[np.ndarray] = []
         self.best = 0
@@ -181,6 +190,7 @@ class GridFastSLAM(Estimator):
         self.steps += 1
         if self.last_odom is None:  # first frame: every particle gets the same first scan, shared
             self.last_odom = odom.copy()
+            self.anchor_odom = odom.copy()
             self.maps.integrate(self.poses[:1], ranges, self.ca, self.sa, self.max_range, self.usable_range,
                                 self.min_range, particles=np.array([0]))
             self.maps.resample(np.zeros(N, dtype=np.int64))
@@ -193,7 +203,9 @@ class GridFastSLAM(Estimator):
         d = o1 - o0
         self.since_update += (math.hypot(d[0], d[1]), abs(math.remainder(d[2], 2 * math.pi)))
         if self.since_update[0] < c.linear_update and self.since_update[1] < c.angular_update:
-            self.poses = sample_motion(self.poses, o0, o1, self.alphas, np.zeros((N, 3)))
+            # between updates the particles follow the odometry (no noise): the noise of the whole
+            # increment since the last update is drawn once, at the next update
+            self.poses = sample_motion(self.anchor_poses, self.anchor_odom, o1, self.alphas, np.zeros((N, 3)))
             self._record(np.arange(N))
             self.diagnostics = {"updated": False}
             return self.poses[self.best].copy()
@@ -201,7 +213,10 @@ class GridFastSLAM(Estimator):
         self.updates += 1
         diag = {"updated": True}
         rng = self.rng
-        prev = self.poses
+        # the motion model spans the whole odometry increment since the last update, so its noise
+        # (and the proposal's motion prior) is that of the distance really travelled
+        prev = self.anchor_poses
+        o0 = self.anchor_odom
         t0 = time.perf_counter()
         pred = sample_motion(prev, o0, o1, self.alphas, rng.standard_normal((N, 3)))
         moved = pred
@@ -244,6 +259,8 @@ class GridFastSLAM(Estimator):
         self.logw = wu.logw
         distinct = wu.distinct
         self.poses = np.ascontiguousarray(new)
+        self.anchor_poses = self.poses.copy()
+        self.anchor_odom = o1.copy()
         self.best = wu.best_after
         self._record(wu.parent)
         diag.update(ess=ess, ess_frac=ess / N, distinct=distinct, resampled=bool(resampled), spread=spread,

@@ -22,7 +22,7 @@ class TiledMaps:
         self.tx = (self.cols + k.TILE - 1) // k.TILE
         self.table = np.zeros((n, self.ty, self.tx), dtype=np.int32)
         cap = max(64, 2 * self.ty * self.tx)
-        self.pool = np.zeros((cap, k.TILE, k.TILE), dtype=np.float32)
+        self.pool = np.zeros((cap, k.CHANNELS, k.TILE, k.TILE), dtype=np.float32)
         self.refcnt = np.zeros(cap, dtype=np.int32)
         self.refcnt[0] = 1 << 30  # the shared unknown tile is never owned
         self.free_stack = np.arange(cap - 1, 0, -1, dtype=np.int32)
@@ -41,16 +41,16 @@ class TiledMaps:
 
     @property
     def bytes_in_use(self) -> int:
-        return self.tiles_in_use * k.TILE * k.TILE * 4 + self.table.nbytes
+        return self.tiles_in_use * k.CHANNELS * k.TILE * k.TILE * 4 + self.table.nbytes
 
     def dense_bytes(self) -> int:
-        """What N full float32 grids would take."""
-        return self.n * self.rows * self.cols * 4
+        """What N full grids (float32, the same channels) would take."""
+        return self.n * self.rows * self.cols * k.CHANNELS * 4
 
     def _grow(self, extra: int):
         old = len(self.pool)
         new = max(2 * old, old + extra + 16)
-        pool = np.zeros((new, k.TILE, k.TILE), dtype=np.float32)
+        pool = np.zeros((new, k.CHANNELS, k.TILE, k.TILE), dtype=np.float32)
         pool[:old] = self.pool
         ref = np.zeros(new, dtype=np.int32)
         ref[:old] = self.refcnt
@@ -86,7 +86,11 @@ class TiledMaps:
             self._need = np.zeros_like(self.table, dtype=np.bool_)
 
     def logodds(self, p: int) -> np.ndarray:
-        return k.dense_of(self.pool, self.table, int(p), self.rows, self.cols)
+        return k.dense_of(self.pool, self.table, int(p), self.rows, self.cols, k.LOGODDS)
+
+    def dense(self, p: int, channel: int) -> np.ndarray:
+        """One channel of particle p's grid (``kernels.tilemap.LOGODDS``, ``SUM_X``, ``SUM_Y``, ``HITS``)."""
+        return k.dense_of(self.pool, self.table, int(p), self.rows, self.cols, int(channel))
 
     def probability(self, p: int) -> np.ndarray:
         """Occupancy probability of particle p's grid; NaN where never observed."""

@@ -1,5 +1,5 @@
 """The grid kernels against plain-numpy definitions: the likelihood-field score of a pose, and the
-cells a scan's beams update."""
+cells a scan's beams update (log-odds and the end points' mean position in each cell)."""
 import math
 
 import numpy as np
@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from algorithms.kernels import scoring as sc
-from algorithms.kernels.tilemap import TILE
+from algorithms.kernels.tilemap import HITS, LOGODDS, SUM_X, SUM_Y, TILE
 from algorithms.tilemaps import TiledMaps
 from algorithms.types import MapSpec
 
@@ -15,24 +15,35 @@ RES = 0.1
 SHAPE = (45, 52)  # not a multiple of the tile size: windows cross tile and map edges
 
 
-def maps_from_dense(logodds: np.ndarray) -> TiledMaps:
-    """One particle whose tiles hold ``logodds`` (rows, cols), every tile owned by it."""
+def maps_from_dense(logodds: np.ndarray, mean_xy: np.ndarray | None = None) -> TiledMaps:
+    """One particle whose tiles hold ``logodds`` (rows, cols), every tile owned by it; each cell's
+    mean end point at ``mean_xy`` (rows, cols, 2) in cell units from its corner (default: the
+    centre), as if one end point had hit it there."""
     spec = MapSpec(RES, (0.0, 0.0), logodds.shape)
     maps = TiledMaps(spec, 1, -0.4, 2.2)
+    if mean_xy is None:
+        mean_xy = np.full(logodds.shape + (2,), 0.5)
     for ti in range(maps.ty):
         for tj in range(maps.tx):
-            block = logodds[ti * TILE:(ti + 1) * TILE, tj * TILE:(tj + 1) * TILE]
+            sl = (slice(ti * TILE, (ti + 1) * TILE), slice(tj * TILE, (tj + 1) * TILE))
+            block = logodds[sl]
             slot = 1 + ti * maps.tx + tj
+            h, w = block.shape
             maps.pool[slot] = 0.0
-            maps.pool[slot, : block.shape[0], : block.shape[1]] = block
+            maps.pool[slot, LOGODDS, :h, :w] = block
+            maps.pool[slot, SUM_X, :h, :w] = mean_xy[sl][..., 0]
+            maps.pool[slot, SUM_Y, :h, :w] = mean_xy[sl][..., 1]
+            maps.pool[slot, HITS, :h, :w] = 1.0
             maps.refcnt[slot] = 1
             maps.table[0, ti, tj] = slot
     maps.nfree = 0
     return maps
 
 
-def model_params(window, sigma=0.12, z_hit=0.9, z_rand=0.1, max_range=6.0):
+def model_params(window, sigma=0.12, z_hit=0.9, z_rand=0.1, max_range=6.0, subcell=True, front=True):
     mp = np.zeros(sc.N_PARAMS)
+    mp[sc.SUBCELL] = float(subcell)
+    mp[sc.FRONT] = float(front)
     mp[sc.RES] = RES
     mp[sc.ROWS], mp[sc.COLS] = SHAPE
     mp[sc.MAXR] = max_range
@@ -43,20 +54,31 @@ def model_params(window, sigma=0.12, z_hit=0.9, z_rand=0.1, max_range=6.0):
     return mp
 
 
-def field_reference(logodds, pose, ranges, angles, mp):
-    """Per-beam likelihoods by the definition: the nearest occupied cell centre in the window."""
+def field_reference(logodds, pose, ranges, angles, mp, mean_xy=None):
+    """Per-beam likelihoods by the definition: the nearest occupied cell in the window, a cell
+    placed at its mean end point (or its centre), counted only when the cell sqrt(2) cells before
+    it along the beam is not occupied (when that check is on)."""
     w = int(mp[sc.WIN])
     x, y, th = pose
+    if mean_xy is None or not mp[sc.SUBCELL]:
+        mean_xy = np.full(logodds.shape + (2,), 0.5)
+
+    def front_free(i, j, ux, uy):
+        fi, fj = math.floor(i + 0.5 - math.sqrt(2) * uy), math.floor(j + 0.5 - math.sqrt(2) * ux)
+        return not (0 <= fi < SHAPE[0] and 0 <= fj < SHAPE[1]) or logodds[fi, fj] <= 0
+
     probs, matched = [], 0
     for r, a in zip(ranges, angles):
         if r >= mp[sc.MAXR]:
             continue
-        fx = (x + r * math.cos(th + a)) / RES
-        fy = (y + r * math.sin(th + a)) / RES
+        ux, uy = math.cos(th + a), math.sin(th + a)
+        fx = (x + r * ux) / RES
+        fy = (y + r * uy) / RES
         ci, cj = math.floor(fy), math.floor(fx)
-        d2 = [(cj + dj + 0.5 - fx) ** 2 + (ci + di + 0.5 - fy) ** 2
+        d2 = [(cj + dj + mean_xy[ci + di, cj + dj, 0] - fx) ** 2 + (ci + di + mean_xy[ci + di, cj + dj, 1] - fy) ** 2
               for di in range(-w, w + 1) for dj in range(-w, w + 1)
-              if 0 <= ci + di < SHAPE[0] and 0 <= cj + dj < SHAPE[1] and logodds[ci + di, cj + dj] > 0]
+              if 0 <= ci + di < SHAPE[0] and 0 <= cj + dj < SHAPE[1] and logodds[ci + di, cj + dj] > 0
+              and (not mp[sc.FRONT] or front_free(ci + di, cj + dj, ux, uy))]
         if d2:
             matched += 1
             probs.append(mp[sc.ZHIT] * math.exp(-min(d2) * RES * RES / (2 * mp[sc.SIGMA] ** 2)) + mp[sc.ZRAND])
@@ -66,20 +88,22 @@ def field_reference(logodds, pose, ranges, angles, mp):
 
 
 @settings(max_examples=60, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), window=st.integers(1, 3), density=st.floats(0.0, 0.4))
-def test_likelihood_field_score_matches_its_definition(seed, window, density):
+@given(seed=st.integers(0, 2**32 - 1), window=st.integers(1, 3), density=st.floats(0.0, 0.4),
+       subcell=st.booleans(), front=st.booleans())
+def test_likelihood_field_score_matches_its_definition(seed, window, density, subcell, front):
     rng = np.random.default_rng(seed)
     logodds = np.where(rng.random(SHAPE) < density, rng.uniform(0.1, 3.0, SHAPE),
                        -rng.uniform(0.0, 3.0, SHAPE)).astype(np.float32)
-    maps = maps_from_dense(logodds)
-    mp = model_params(window)
+    mean_xy = rng.uniform(0.0, 1.0, SHAPE + (2,)).astype(np.float32).astype(float)
+    maps = maps_from_dense(logodds, mean_xy)
+    mp = model_params(window, subcell=subcell, front=front)
     angles = np.linspace(-math.pi, math.pi, 40, endpoint=False)
     ranges = rng.uniform(0.05, 7.0, 40)  # some beyond max_range: skipped
     poses = np.column_stack([rng.uniform(0.5, 4.7, 5), rng.uniform(0.5, 4.0, 5), rng.uniform(-math.pi, math.pi, 5)])
     ll, sp, frac = sc.score_poses(maps.pool, maps.table, np.zeros(5, dtype=np.int64), poses, ranges,
                                   np.cos(angles), np.sin(angles), np.arange(40, dtype=np.int64), mp, True)
     for m in range(5):
-        probs, matched = field_reference(logodds, poses[m], ranges, angles, mp)
+        probs, matched = field_reference(logodds, poses[m], ranges, angles, mp, mean_xy)
         assert np.isclose(sp[m], probs.sum(), rtol=1e-9, atol=1e-12)
         assert np.isclose(ll[m], np.log(probs).sum(), rtol=1e-9, atol=1e-9)
         assert frac[m] == (matched / len(probs) if len(probs) else 0.0)
@@ -149,3 +173,35 @@ def test_scan_integration_updates_the_crossed_cells(seed):
             if 0 <= i < SHAPE[0] and 0 <= j < SHAPE[1]:
                 expect[i, j] += l_occ if (hit and (i, j) == end) else l_free
     np.testing.assert_allclose(maps.logodds(0), expect, atol=1e-4)
+    # every hit cell holds its end points' count and the sums of their positions inside it
+    hits = np.zeros(SHAPE)
+    sums = np.zeros(SHAPE + (2,))
+    for r, a in zip(ranges, angles):
+        if r >= max_range:
+            continue
+        x1, y1 = x0 + r / RES * math.cos(pose[2] + a), y0 + r / RES * math.sin(pose[2] + a)
+        i, j = math.floor(y1), math.floor(x1)
+        if 0 <= i < SHAPE[0] and 0 <= j < SHAPE[1]:
+            hits[i, j] += 1
+            sums[i, j] += (x1 - j, y1 - i)
+    dense = np.stack([maps.dense(0, ch) for ch in (HITS, SUM_X, SUM_Y)])
+    np.testing.assert_allclose(dense[0], hits)
+    np.testing.assert_allclose(dense[1], sums[..., 0], atol=1e-5)
+    np.testing.assert_allclose(dense[2], sums[..., 1], atol=1e-5)
+
+
+def test_a_beam_is_not_matched_to_a_wall_seen_from_behind():
+    """With the front check a beam ending just past a thin wall does not match it (the cell before
+    the wall along the beam is occupied only when the beam came through it); without, it does."""
+    logodds = np.full(SHAPE, -1.0, dtype=np.float32)
+    logodds[:, 30:32] = 2.0  # a wall two cells thick at x = 3.0 .. 3.2 m
+    maps = maps_from_dense(logodds)
+    angles = np.array([0.0])
+    pose = np.array([[1.0, 2.0, 0.0]])
+    # 2.05 m ends on the wall's front cell; 2.25 m ends behind the wall, whose only cell in the
+    # window (x = 3.1 .. 3.2) has an occupied cell in front of it
+    for r, front, expect in ((2.05, True, 1.0), (2.25, True, 0.0), (2.25, False, 1.0)):
+        mp = model_params(1, front=front)
+        _, _, frac = sc.score_poses(maps.pool, maps.table, np.zeros(1, dtype=np.int64), pose, np.array([r]),
+                                    np.cos(angles), np.sin(angles), np.arange(1, dtype=np.int64), mp, True)
+        assert frac[0] == expect, (r, front)

@@ -20,14 +20,15 @@ from numba import njit, prange
 
 from .motion import _wrap, decompose, log_motion_density, motion_stds
 from .raycast import dda_init
-from .tilemap import TILE_MASK, TILE_SHIFT, tile_get
+from .tilemap import HITS, LOGODDS, SUM_X, SUM_Y, TILE_MASK, TILE_SHIFT, tile_get
 
 # indices into the model parameter array
-OX, OY, RES, ROWS, COLS, MAXR, MINR, SIGMA, ZHIT, ZRAND, WIN, MODEL, ZSHORT, LSHORT, ZMAX, GAIN = range(16)
-N_PARAMS = 16
+OX, OY, RES, ROWS, COLS, MAXR, MINR, SIGMA, ZHIT, ZRAND, WIN, MODEL, ZSHORT, LSHORT, ZMAX, GAIN, SUBCELL, FRONT = range(18)
+N_PARAMS = 18
 MODEL_FIELD = 0
 MODEL_BEAM = 1
 _FAR = 1e30  # 'no occupied cell in the window' (finite: these kernels use fastmath)
+FRONT_STEP = 1.4142135623730951  # cells back along the beam to the cell that must be free
 
 
 @njit(cache=True)
@@ -59,37 +60,53 @@ def _cast_tiles(pool, table, p, x, y, c, s, mp):
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def _nearest_d2(pool, table, p, ci, cj, fx, fy, w, rows, cols):
-    """Squared distance (cells) from (fx, fy) to the centre of the nearest occupied cell (log-odds
+def _front_free(pool, table, p, i, j, ux, uy, rows, cols):
+    """Whether the cell one diagonal step (sqrt 2 cells) before cell (i, j) along the beam direction
+    (ux, uy) is not occupied: a beam can only end on a surface it sees from the free side."""
+    fi = int(np.floor(i + 0.5 - FRONT_STEP * uy))
+    fj = int(np.floor(j + 0.5 - FRONT_STEP * ux))
+    if fi < 0 or fj < 0 or fi >= rows or fj >= cols:
+        return True
+    return pool[table[p, fi >> TILE_SHIFT, fj >> TILE_SHIFT], LOGODDS, fi & TILE_MASK, fj & TILE_MASK] <= 0
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def _nearest_d2(pool, table, p, ci, cj, fx, fy, w, rows, cols, ux, uy, subcell, front):
+    """Squared distance (cells) from the end point (fx, fy) to the nearest occupied cell (log-odds
     > 0) in the (2w+1)^2 window around cell (ci, cj), or _FAR when there is none.
 
-    The cell holding the point has the nearest centre of all, so an occupied centre settles it;
-    otherwise the window, clipped to the map, is scanned without data-dependent branches, one
-    table lookup per tile it overlaps in each row."""
-    if ci >= 0 and cj >= 0 and ci < rows and cj < cols:
-        if pool[table[p, ci >> TILE_SHIFT, cj >> TILE_SHIFT], ci & TILE_MASK, cj & TILE_MASK] > 0:
-            ddx = cj + 0.5 - fx
-            ddy = ci + 0.5 - fy
-            return ddx * ddx + ddy * ddy
+    A cell's position is the mean of the end points that hit it (``subcell``; GMapping's cells do
+    the same), which removes the map's discretisation from the score, or its centre. With
+    ``front`` a cell counts only when the cell before it along the beam (ux, uy) is not occupied,
+    so a beam is never matched to the far side of a wall or to the inside of a thick one."""
     best = _FAR
-    # the window clipped to the map, row by row, each row split where it crosses into the next tile
     i_lo = max(ci - w, 0)
     i_hi = min(ci + w, rows - 1)
     j_lo = max(cj - w, 0)
     j_hi = min(cj + w, cols - 1)
     for i in range(i_lo, i_hi + 1):
-        ddy = i + 0.5 - fy
         ti = i >> TILE_SHIFT
         li = i & TILE_MASK
         j = j_lo
-        while j <= j_hi:
+        while j <= j_hi:  # each row split where it crosses into the next tile: one lookup per run
             t = table[p, ti, j >> TILE_SHIFT]
             j_end = min(j_hi, j | TILE_MASK)
             for jj in range(j, j_end + 1):
-                ddx = jj + 0.5 - fx
+                lj = jj & TILE_MASK
+                if pool[t, LOGODDS, li, lj] <= 0:
+                    continue
+                if subcell:
+                    n = pool[t, HITS, li, lj]
+                    mx = jj + (pool[t, SUM_X, li, lj] / n if n > 0 else 0.5)
+                    my = i + (pool[t, SUM_Y, li, lj] / n if n > 0 else 0.5)
+                else:
+                    mx = jj + 0.5
+                    my = i + 0.5
+                ddx = mx - fx
+                ddy = my - fy
                 d2 = ddx * ddx + ddy * ddy
-                d2 = d2 if pool[t, li, jj & TILE_MASK] > 0 else _FAR
-                best = min(best, d2)
+                if d2 < best and (not front or _front_free(pool, table, p, i, jj, ux, uy, rows, cols)):
+                    best = d2
             j = j_end + 1
     return best
 
@@ -105,6 +122,8 @@ def score_one(pool, table, p, x, y, th, ranges, ca, sa, bidx, mp, want_log=True)
     sigma = mp[SIGMA]
     z_hit, z_rand = mp[ZHIT], mp[ZRAND]
     w = int(mp[WIN])
+    subcell = mp[SUBCELL] != 0
+    front = mp[FRONT] != 0
     inv2s2 = 0.5 / (sigma * sigma)
     c = np.cos(th)
     s = np.sin(th)
@@ -136,7 +155,7 @@ def score_one(pool, table, p, x, y, th, ranges, ca, sa, bidx, mp, want_log=True)
             fy = (y + r * bs - oy) / res
             ci = int(np.floor(fy))
             cj = int(np.floor(fx))
-            best = _nearest_d2(pool, table, p, ci, cj, fx, fy, w, rows, cols)
+            best = _nearest_d2(pool, table, p, ci, cj, fx, fy, w, rows, cols, bc, bs, subcell, front)
             if best < _FAR:
                 matched += 1
                 pr = z_hit * np.exp(-best * res * res * inv2s2) + z_rand

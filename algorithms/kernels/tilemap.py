@@ -1,6 +1,10 @@
 """Copy-on-write tiled log-odds grids, one per particle, sharing unchanged tiles.
 
-Layout: ``pool`` (P, T, T) float32 holds tile contents; ``table`` (N, TY, TX) int32 maps each
+Layout: ``pool`` (P, 4, T, T) float32 holds tile contents, four channels per cell: the log-odds
+(``LOGODDS``), the sums of the beam end points' positions inside the cell (``SUM_X``, ``SUM_Y``,
+in cell units from the cell's lower-left corner) and the number of end points (``HITS``), so that
+the measurement model can use the mean end point of a cell rather than its centre (as GMapping's
+cells do); ``table`` (N, TY, TX) int32 maps each
 particle's tile slot to a pool tile; ``refcnt`` (P,) counts table references. Tile 0 is the shared
 "unknown" tile (all zeros) and is never written. A particle may write a tile only when it is its
 sole owner (refcnt == 1); otherwise the tile is copied first. Writing happens in three phases so
@@ -22,13 +26,15 @@ from .raycast import dda_init
 TILE_SHIFT = 4
 TILE = 1 << TILE_SHIFT
 TILE_MASK = TILE - 1
+LOGODDS, SUM_X, SUM_Y, HITS = 0, 1, 2, 3
+CHANNELS = 4
 
 
 @njit(cache=True, inline="always")
 def tile_get(pool, table, p, i, j, rows, cols):
     if i < 0 or j < 0 or i >= rows or j >= cols:
         return np.float32(0.0)
-    return pool[table[p, i >> TILE_SHIFT, j >> TILE_SHIFT], i & TILE_MASK, j & TILE_MASK]
+    return pool[table[p, i >> TILE_SHIFT, j >> TILE_SHIFT], LOGODDS, i & TILE_MASK, j & TILE_MASK]
 
 
 @njit(cache=True, inline="always")
@@ -177,8 +183,12 @@ def integrate_scans(pool, table, refcnt, poses, ranges, ca, sa, ox, oy, res, row
                 while True:
                     last = (tmx if tmx < tmy else tmy) > dist
                     if ok:
-                        v = pool[t, li, lj] + (l_end if last else l_free)
-                        pool[t, li, lj] = min(max(v, l_min), l_max)
+                        v = pool[t, LOGODDS, li, lj] + (l_end if last else l_free)
+                        pool[t, LOGODDS, li, lj] = min(max(v, l_min), l_max)
+                        if last and hit:  # the end point's position inside its cell
+                            pool[t, SUM_X, li, lj] += min(max(px + dist * ca_ - j, 0.0), 1.0)
+                            pool[t, SUM_Y, li, lj] += min(max(py + dist * sa_ - i, 0.0), 1.0)
+                            pool[t, HITS, li, lj] += 1.0
                     if last:
                         ended = True
                         break
@@ -224,10 +234,10 @@ def resample_tables(table, refcnt, idx, free_stack, nfree):
 
 
 @njit(cache=True, parallel=True)
-def dense_of(pool, table, p, rows, cols):
-    """Particle p's full log-odds grid (rows, cols) as a dense float32 array."""
+def dense_of(pool, table, p, rows, cols, channel=LOGODDS):
+    """One channel of particle p's grid (rows, cols) as a dense float32 array (default: log-odds)."""
     out = np.empty((rows, cols), dtype=np.float32)
     for i in prange(rows):
         for j in range(cols):
-            out[i, j] = pool[table[p, i >> TILE_SHIFT, j >> TILE_SHIFT], i & TILE_MASK, j & TILE_MASK]
+            out[i, j] = pool[table[p, i >> TILE_SHIFT, j >> TILE_SHIFT], channel, i & TILE_MASK, j & TILE_MASK]
     return out
