@@ -34,6 +34,17 @@ from .tilemaps import TiledMaps
 from .types import Frame, Setup
 
 
+# defaults on recorded data (Setup.recorded), where scans come at the sensor's rate and the robot
+# barely moves between them: GMapping's update gating, and a usable range beyond which the end
+# points of a 1-degree scanner are more than a quarter metre apart
+REAL_LINEAR_UPDATE = 0.5
+REAL_ANGULAR_UPDATE = 0.25
+REAL_USABLE_RANGE = 15.0
+# the scan matcher on recorded data: real odometry errs by more than a cell between updates, so
+# the first matching level searches a 4-cell window (its sigma widened with it)
+REAL_MATCH_WINDOW = 4
+
+
 def _logodds(p):
     return math.log(p / (1.0 - p))
 
@@ -59,20 +70,22 @@ class GridFastSLAM(Estimator):
         z_rand: float = 0.05
         z_short: float = 0.05
         lambda_short: float = 1.5
-        gain: float = 1.0  # exponent on the measurement likelihood in the weights
+        gain: float = 1.0  # exponent on the measurement likelihood in the proposal and the weights
+        weight_gain: float = 1.0  # exponent on each update's importance weight (tempering, GMapping's 1/(3N))
         resample_threshold: float = 0.5
         match: bool = True
         match_min_fraction: float = 0.3
         match_step_xy: float = 0.1
         match_step_theta: float = 0.05
         match_levels: int = 4
-        match_iterations: int = 5
+        match_iterations: int = 5  # hill-climbing moves per level
         match_coarse_skip: int = 3  # coarse matching levels score every k-th likelihood beam
+        match_window: int = -1  # likelihood window (cells) of the first matching level, halved per level; 0: the model's; -1: 4 on recorded data, 0 in simulation
         proposal_samples: int = 20
         proposal_sigma: tuple = (0.0, 0.0, 0.01)  # x, y (m; 0: half a cell), theta (rad)
-        linear_update: float = 0.0
-        angular_update: float = 0.0
-        usable_range: float = 0.0  # 0: the sensor's max range
+        linear_update: float = -1.0  # m of travel between updates; -1: 0.5 on recorded data, 0 (every frame) in simulation
+        angular_update: float = -1.0  # rad of turn between updates; -1: 0.25 on recorded data, 0 in simulation
+        usable_range: float = -1.0  # beams beyond it are free space only; 0: the sensor's max range; -1: 15 m on recorded data, else 0
         occupy_prob: float = 0.9
         free_prob: float = 0.35
         resolution: float = 0.0  # 0: the setup map's resolution
@@ -112,19 +125,25 @@ class GridFastSLAM(Estimator):
         lid = setup.lidar
         self.max_range = float(lid.max_range)
         self.min_range = float(lid.min_range)
-        self.usable_range = float(c.usable_range) if c.usable_range > 0 else self.max_range
+        rec = bool(getattr(setup, "recorded", False))
+        self.linear_update = float(c.linear_update) if c.linear_update >= 0 else (REAL_LINEAR_UPDATE if rec else 0.0)
+        self.angular_update = float(c.angular_update) if c.angular_update >= 0 else (REAL_ANGULAR_UPDATE if rec else 0.0)
+        usable = float(c.usable_range) if c.usable_range >= 0 else (REAL_USABLE_RANGE if rec else 0.0)
+        self.usable_range = min(usable, self.max_range) if usable > 0 else self.max_range
         ang = np.asarray(lid.angles, float)
         self.ca, self.sa = np.cos(ang), np.sin(ang)
         B = len(ang)
         self.bidx = np.unique(np.linspace(0, B - 1, min(c.max_beams, B)).round().astype(np.int64))
         self.coarse_bidx = self.bidx[:: max(1, c.match_coarse_skip)].copy()
+        self.match_iterations = max(1, int(c.match_iterations))
+        match_window = c.match_window if c.match_window >= 0 else (REAL_MATCH_WINDOW if rec else 0)
         sigma = c.sigma if c.sigma > 0 else max(lid.range_sigma, res)
         window = c.window if c.window > 0 else int(min(4, max(1, math.ceil(sigma / res - 1e-9))))
         mp = np.zeros(sc.N_PARAMS)
         mp[sc.OX], mp[sc.OY] = spec.origin
         mp[sc.RES] = res
         mp[sc.ROWS], mp[sc.COLS] = spec.shape
-        mp[sc.MAXR] = min(self.max_range, self.usable_range + 1e-9) if c.usable_range > 0 else self.max_range
+        mp[sc.MAXR] = min(self.max_range, self.usable_range + 1e-9) if usable > 0 else self.max_range
         mp[sc.MINR] = self.min_range
         mp[sc.SIGMA] = sigma
         mp[sc.ZHIT], mp[sc.ZRAND] = c.z_hit, c.z_rand
@@ -135,6 +154,14 @@ class GridFastSLAM(Estimator):
         mp[sc.SUBCELL] = 1.0 if c.subcell else 0.0
         mp[sc.FRONT] = 1.0 if c.front_check else 0.0
         self.mp = mp
+        # the matcher's levels: the coarse ones widen the window and sigma (up to match_window
+        # cells at the first level, halving per level), the last one is the measurement model
+        L = max(1, c.match_levels)
+        self.level_mp = np.tile(mp, (L, 1))
+        for lvl in range(L - 1):
+            wl = max(window, min(sc.MAX_WINDOW, int(match_window) >> lvl))
+            self.level_mp[lvl, sc.WIN] = wl
+            self.level_mp[lvl, sc.SIGMA] = sigma * wl / window
         ps = np.array(c.proposal_sigma, float)
         if len(ps) != 3:
             raise ValueError("proposal_sigma needs 3 numbers (x, y, theta)")
@@ -202,7 +229,7 @@ class GridFastSLAM(Estimator):
         self.last_odom = odom.copy()
         d = o1 - o0
         self.since_update += (math.hypot(d[0], d[1]), abs(math.remainder(d[2], 2 * math.pi)))
-        if self.since_update[0] < c.linear_update and self.since_update[1] < c.angular_update:
+        if self.since_update[0] < self.linear_update and self.since_update[1] < self.angular_update:
             # between updates the particles follow the odometry (no noise): the noise of the whole
             # increment since the last update is drawn once, at the next update
             self.poses = sample_motion(self.anchor_poses, self.anchor_odom, o1, self.alphas, np.zeros((N, 3)))
@@ -234,8 +261,8 @@ class GridFastSLAM(Estimator):
         maps = self.maps
         if c.match:
             matched, _, frac = sc.scan_match(maps.pool, maps.table, moved, ranges, self.ca, self.sa, self.bidx,
-                                             self.coarse_bidx, self.mp,
-                                             c.match_step_xy, c.match_step_theta, c.match_levels, c.match_iterations,
+                                             self.coarse_bidx, self.level_mp,
+                                             c.match_step_xy, c.match_step_theta, c.match_levels, self.match_iterations,
                                              self.lo, self.hi)
             ok = frac >= c.match_min_fraction
         else:
@@ -245,7 +272,7 @@ class GridFastSLAM(Estimator):
         new, dlogw, _ = sc.gaussian_proposal(maps.pool, maps.table, prev, matched, ok, moved, z_samp, z_new,
                                              self.prop_sigma, ranges, self.ca, self.sa, self.bidx, self.mp,
                                              o0, o1, self.alphas, self.lo, self.hi)
-        self.logw += dlogw
+        self.logw += c.weight_gain * dlogw
         wu = weigh_and_resample(self.logw, c.resample_threshold, rng)
         w, ess = wu.w, wu.ess
         estimate = new[wu.best].copy()

@@ -105,6 +105,7 @@ class Setup:
     motion_alphas: tuple[float, float, float, float] = (0.005, 0.005, 0.01, 0.01)
     provides: frozenset = frozenset({"odometry"})
     n_landmarks: int = 0  # upper bound on landmark ids + 1 where known (0: unknown)
+    recorded: bool = False  # a real recording (laser log, bag), not a simulation: estimators pick their defaults for real data
 
 
 @dataclass

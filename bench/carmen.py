@@ -187,19 +187,41 @@ def read_relations(path) -> np.ndarray:
     return np.array(rows, float)
 
 
-def relations_to_frames(rel: np.ndarray, t: np.ndarray, path=None) -> np.ndarray:
-    """Map relation timestamps to frame indices (exact match to a scan timestamp)."""
-    index = {}
-    for k, ts in enumerate(t):
-        index.setdefault(float(ts), k)
+RELATION_STAMP_TOLERANCE = 1e-4  # s: relation files often print fewer decimals than the log
+
+
+def relations_to_frames(rel: np.ndarray, t: np.ndarray, path=None, tol: float = RELATION_STAMP_TOLERANCE) -> np.ndarray:
+    """Map relation timestamps to frame indices: the scan whose stamp is nearest, within ``tol``
+    seconds (public relation files print as few as 5 decimals). A stamp with no scan that near,
+    or with two scans equally near (a stamp the log repeats resolves to its first scan), is a
+    one-line error naming the relation."""
+    t = np.asarray(t, float)
+    order = np.argsort(t, kind="stable")
+    ts = t[order]
     out = np.empty((len(rel), 5))
     for r, (t1, t2, x, y, yaw) in enumerate(rel):
-        i = index.get(float(t1))
-        j = index.get(float(t2))
-        if i is None or j is None:
-            missing = t1 if i is None else t2
-            raise DatasetError(located(path or "relations", f"relation {r + 1}", f"timestamp {missing:.6f} matches no scan of the log"))
-        out[r] = (i, j, x, y, yaw)
+        idx = []
+        for q in (t1, t2):
+            k = int(np.searchsorted(ts, q))
+            cands = [c for c in (k - 1, k) if 0 <= c < len(ts)]
+            if not cands:
+                raise DatasetError(located(path or "relations", f"relation {r + 1}", "the log has no scans"))
+            d = [abs(ts[c] - q) for c in cands]
+            best = min(d)
+            if best > tol:
+                raise DatasetError(located(path or "relations", f"relation {r + 1}",
+                                           f"timestamp {q:.6f} matches no scan of the log within {tol:g} s "
+                                           f"(nearest {ts[cands[int(np.argmin(d))]]:.6f})"))
+            near = [c for c, dd in zip(cands, d) if dd - best <= 1e-9]  # ties within a nanosecond
+            if len(near) > 1 and ts[near[0]] != ts[near[1]]:
+                raise DatasetError(located(path or "relations", f"relation {r + 1}",
+                                           f"timestamp {q:.6f} is equally near two scans ({ts[near[0]]:.6f} and {ts[near[1]]:.6f})"))
+            c = near[0]
+            while c > 0 and ts[c - 1] == ts[c]:  # a repeated stamp: its first scan in file order
+                c -= 1
+            same = order[c:c + 1] if c + 1 >= len(ts) or ts[c + 1] != ts[c] else order[c:np.searchsorted(ts, ts[c], "right")]
+            idx.append(int(np.min(same)))
+        out[r] = (idx[0], idx[1], x, y, yaw)
     return out
 
 

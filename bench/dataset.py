@@ -147,6 +147,11 @@ class Dataset:
         for k in range(len(self)):
             yield self.frame(k)
 
+    @property
+    def recorded(self) -> bool:
+        """A real recording (a laser log), not a simulation."""
+        return self.meta.get("source") not in (None, "", "simulated")
+
     def setup(self) -> Setup:
         initial = self.gt[0] if np.isfinite(self.gt[0]).all() else self.odom[0]
         n_lm = 0
@@ -162,6 +167,7 @@ class Dataset:
             motion_alphas=tuple(float(a) for a in self.alphas),
             provides=self.provides(),
             n_landmarks=n_lm,
+            recorded=self.recorded,
         )
 
     def truncated(self, n: int) -> "Dataset":

@@ -3,7 +3,7 @@ import gzip
 import numpy as np
 import pytest
 
-from bench.carmen import read_carmen, read_relations, write_carmen
+from bench.carmen import read_carmen, read_relations, relations_to_frames, write_carmen
 from bench.dataset import Dataset
 from bench.errors import DatasetError
 from bench.formats import read_map, read_tum, write_map, write_tum
@@ -29,6 +29,33 @@ def test_carmen_reader_counts_on_the_real_logs(shared_data):
 def test_relations_reader(shared_data):
     rel = read_relations(shared_data / "real" / "aces.relations")
     assert rel.shape == (1279, 5)
+
+
+def test_relations_printed_with_fewer_decimals_match_the_nearest_scan(shared_data, tmp_path):
+    """A relations file whose stamps are rounded to 5 decimals maps onto the same scans as the
+    original (all within 1e-4 s); a stamp with no scan that near is a one-line error."""
+    src = shared_data / "real" / "aces.relations"
+    lines = [ln.split() for ln in src.read_text().splitlines() if ln.strip() and not ln.startswith("#")]
+    rounded = tmp_path / "aces.relations"
+    rounded.write_text("".join(f"{float(a[0]):.5f} {float(a[1]):.5f} {' '.join(a[2:])}\n" for a in lines))
+    exact = read_carmen(shared_data / "real" / "aces.raw.log.gz")
+    five = read_carmen(shared_data / "real" / "aces.raw.log.gz", relations=rounded)
+    assert np.array_equal(exact.relations, five.relations)
+    far = tmp_path / "far.relations"
+    far.write_text(f"{float(lines[0][0]) + 0.01:.6f} {' '.join(lines[0][1:])}\n")
+    with pytest.raises(DatasetError, match=r"far.relations.*relation 1.*matches no scan of the log within 0.0001 s"):
+        read_carmen(shared_data / "real" / "aces.raw.log.gz", relations=far)
+
+
+def test_a_relation_stamp_equally_near_two_scans_is_refused():
+    t = np.array([10.0, 10.00004, 10.5])
+    rel = np.array([[10.00002, 10.5, 0.1, 0.0, 0.0]])
+    with pytest.raises(DatasetError, match="equally near two scans"):
+        relations_to_frames(rel, t, "r.relations")
+    # file order decides for a stamp the log repeats (the Intel log repeats some)
+    t2 = np.array([3.0, 1.0, 3.0, 2.0])
+    out = relations_to_frames(np.array([[3.0, 2.0, 0, 0, 0], [1.00001, 3.0, 0, 0, 0]]), t2)
+    assert out[:, :2].tolist() == [[0, 3], [1, 0]]
 
 
 def test_npz_round_trip_keeps_every_number(tmp_path):

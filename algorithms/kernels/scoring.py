@@ -28,6 +28,7 @@ N_PARAMS = 18
 MODEL_FIELD = 0
 MODEL_BEAM = 1
 _FAR = 1e30  # 'no occupied cell in the window' (finite: these kernels use fastmath)
+MAX_WINDOW = 8
 FRONT_STEP = 1.4142135623730951  # cells back along the beam to the cell that must be free
 
 
@@ -206,12 +207,14 @@ def _clamp_pose(x, y, lo, hi):
 
 
 @njit(cache=True, parallel=True)
-def scan_match(pool, table, start, ranges, ca, sa, bidx, coarse_bidx, mp, step_xy, step_th, levels, max_iter,
+def scan_match(pool, table, start, ranges, ca, sa, bidx, coarse_bidx, level_mp, step_xy, step_th, levels, max_iter,
                lo, hi):
     """Hill-climbing scan matcher (as GMapping's): from each start pose (N, 3) try +-step in x, y
     and theta in particle p's own map, keep the best, halve the steps ``levels`` times. The score
     is GMapping's: the sum of the beams' likelihoods. The coarse levels score the beams
-    ``coarse_bidx``; the last level scores ``bidx``.
+    ``coarse_bidx``; the last level scores ``bidx``. Level ``l`` scores with the model parameters
+    ``level_mp[l]``, so the coarse levels can use a wider window and sigma (a wider basin) and the
+    last one the measurement model itself.
 
     Returns (matched poses (N, 3), score (N,), matched-beam fraction (N,))."""
     N = start.shape[0]
@@ -227,7 +230,8 @@ def scan_match(pool, table, start, ranges, ca, sa, bidx, coarse_bidx, mp, step_x
         bl, bm, bv = -np.inf, 0, 0
         for lvl in range(levels):
             use = bidx if lvl == levels - 1 else coarse_bidx
-            if lvl == 0 or lvl == levels - 1:
+            mp = level_mp[lvl]
+            if lvl == 0 or lvl == levels - 1 or level_mp[lvl, WIN] != level_mp[lvl - 1, WIN]:
                 _, bl, bm, bv = score_one(pool, table, p, bx, by, bt, ranges, ca, sa, use, mp, False)
             back = -1  # the move undoing the last accepted one: it returns to a pose that scored less
             for _it in range(max_iter):

@@ -37,3 +37,29 @@ def test_landmark_update_cost(benchmark, name):
     step = _stepper(name, "scene_2", "reference", 100)
     benchmark.group = "landmarks scene_2 N=100"
     benchmark.pedantic(step, rounds=60, iterations=1, warmup_rounds=2)
+
+
+@pytest.mark.parametrize("name", ["fastslam", "fastslam-pso", "fastslam-de"])
+@pytest.mark.parametrize("log", ["aces", "intel"])
+def test_real_log_cost_per_processed_scan(benchmark, shared_data, name, log):
+    """One processed scan of a real CARMEN log (30 particles, 180 beams, 0.05 m cells, the defaults
+    for recorded data): each round steps the log until the filter has made one update (gated
+    frames cost microseconds). For CPU time rather than wall time, as GMapping's figure is given,
+    run with ``--benchmark-timer time.process_time``."""
+    from bench.carmen import read_carmen
+
+    ds = read_carmen(shared_data / "real" / f"{log}.raw.log.gz")
+    est = ESTIMATORS.create(name, particles=30)
+    est.reset(ds.setup(), np.random.default_rng(0))
+    frames = iter(ds.frames())
+    for _, f in zip(range(600), frames):  # a map to match against
+        est.step(f)
+
+    def processed_scan():
+        for f in frames:
+            est.step(f)
+            if est.diagnostics.get("updated") and "ess" in est.diagnostics:
+                return
+
+    benchmark.group = f"real log {log}, N=30, per processed scan"
+    benchmark.pedantic(processed_scan, rounds=40, iterations=1, warmup_rounds=2)
