@@ -65,7 +65,7 @@ class GridFastSLAM(Estimator):
         sigma: float = 0.0  # likelihood std (m); 0: max(range sigma, map resolution)
         window: int = 0  # likelihood-field search window (cells); 0: from sigma
         subcell: bool = True  # a cell sits at the mean of the end points that hit it, not at its centre
-        front_check: bool = True  # match a beam only to cells seen from the free side
+        front_check: int = -1  # match a beam only to cells seen from the free side (1 / 0); -1: when the range sigma is under a cell
         z_hit: float = 0.95
         z_rand: float = 0.05
         z_short: float = 0.05
@@ -152,7 +152,10 @@ class GridFastSLAM(Estimator):
         mp[sc.ZSHORT], mp[sc.LSHORT] = c.z_short, c.lambda_short
         mp[sc.GAIN] = c.gain
         mp[sc.SUBCELL] = 1.0 if c.subcell else 0.0
-        mp[sc.FRONT] = 1.0 if c.front_check else 0.0
+        # the free-side test needs end points that land in the surface's own cell: a noisy sensor
+        # (sigma of a cell or more) spreads them through thick walls, where it would reject most
+        front = c.front_check if c.front_check >= 0 else int(lid.range_sigma < res)
+        mp[sc.FRONT] = 1.0 if front else 0.0
         self.mp = mp
         # the matcher's levels: the coarse ones widen the window and sigma (up to match_window
         # cells at the first level, halving per level), the last one is the measurement model
