@@ -125,7 +125,7 @@ class GridFastSLAM(Estimator):
         lid = setup.lidar
         self.max_range = float(lid.max_range)
         self.min_range = float(lid.min_range)
-        rec = bool(getattr(setup, "recorded", False))
+        rec = setup.recorded
         self.linear_update = float(c.linear_update) if c.linear_update >= 0 else (REAL_LINEAR_UPDATE if rec else 0.0)
         self.angular_update = float(c.angular_update) if c.angular_update >= 0 else (REAL_ANGULAR_UPDATE if rec else 0.0)
         usable = float(c.usable_range) if c.usable_range >= 0 else (REAL_USABLE_RANGE if rec else 0.0)
@@ -135,7 +135,6 @@ class GridFastSLAM(Estimator):
         B = len(ang)
         self.bidx = np.unique(np.linspace(0, B - 1, min(c.max_beams, B)).round().astype(np.int64))
         self.coarse_bidx = self.bidx[:: max(1, c.match_coarse_skip)].copy()
-        self.match_iterations = max(1, int(c.match_iterations))
         match_window = c.match_window if c.match_window >= 0 else (REAL_MATCH_WINDOW if rec else 0)
         sigma = c.sigma if c.sigma > 0 else max(lid.range_sigma, res)
         window = c.window if c.window > 0 else int(min(4, max(1, math.ceil(sigma / res - 1e-9))))
@@ -265,7 +264,7 @@ class GridFastSLAM(Estimator):
         if c.match:
             matched, _, frac = sc.scan_match(maps.pool, maps.table, moved, ranges, self.ca, self.sa, self.bidx,
                                              self.coarse_bidx, self.level_mp,
-                                             c.match_step_xy, c.match_step_theta, c.match_levels, self.match_iterations,
+                                             c.match_step_xy, c.match_step_theta, c.match_levels, c.match_iterations,
                                              self.lo, self.hi)
             ok = frac >= c.match_min_fraction
         else:

@@ -216,11 +216,8 @@ def relations_to_frames(rel: np.ndarray, t: np.ndarray, path=None, tol: float = 
             if len(near) > 1 and ts[near[0]] != ts[near[1]]:
                 raise DatasetError(located(path or "relations", f"relation {r + 1}",
                                            f"timestamp {q:.6f} is equally near two scans ({ts[near[0]]:.6f} and {ts[near[1]]:.6f})"))
-            c = near[0]
-            while c > 0 and ts[c - 1] == ts[c]:  # a repeated stamp: its first scan in file order
-                c -= 1
-            same = order[c:c + 1] if c + 1 >= len(ts) or ts[c + 1] != ts[c] else order[c:np.searchsorted(ts, ts[c], "right")]
-            idx.append(int(np.min(same)))
+            # a repeated stamp: its first scan in file order (the sort is stable)
+            idx.append(int(order[np.searchsorted(ts, ts[near[0]], "left")]))
         out[r] = (idx[0], idx[1], x, y, yaw)
     return out
 

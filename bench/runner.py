@@ -197,7 +197,7 @@ def _execute(spec, rec, payload, t_start):
     own = est.map()
     if ds.has_scans:
         usable = max(float(dict(spec.params).get("usable_range", 0) or 0), 0.0)
-        usable = usable or (min(ds.lidar.max_range, 20.0) if ds.meta.get("source") == "carmen" else 0.0)
+        usable = usable or (min(ds.lidar.max_range, 20.0) if ds.recorded else 0.0)
         prob = rasterise(final, ds.ranges, ds.lidar, ds.map_spec, usable_range=usable)
         payload["map"] = (prob, ds.map_spec)
         if ds.occ is not None:
