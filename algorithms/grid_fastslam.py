@@ -43,6 +43,9 @@ REAL_USABLE_RANGE = 15.0
 # the scan matcher on recorded data: real odometry errs by more than a cell between updates, so
 # the first matching level searches a 4-cell window (its sigma widened with it)
 REAL_MATCH_WINDOW = 4
+# a precise sensor (range sigma under a cell): the particle keeps its matched pose and each
+# update's importance weight is tempered, since its beams' errors are far from independent
+PRECISE_WEIGHT_GAIN = 0.3
 
 
 def _logodds(p):
@@ -71,7 +74,7 @@ class GridFastSLAM(Estimator):
         z_short: float = 0.05
         lambda_short: float = 1.5
         gain: float = 1.0  # exponent on the measurement likelihood in the proposal and the weights
-        weight_gain: float = 1.0  # exponent on each update's importance weight (tempering, GMapping's 1/(3N))
+        weight_gain: float = -1.0  # exponent on each update's importance weight (tempering; GMapping's is 1/(3N)); -1: 0.3 for a sensor precise to under a cell, else 1
         resample_threshold: float = 0.5
         match: bool = True
         match_min_fraction: float = 0.3
@@ -82,6 +85,7 @@ class GridFastSLAM(Estimator):
         match_coarse_skip: int = 3  # coarse matching levels score every k-th likelihood beam
         match_window: int = -1  # likelihood window (cells) of the first matching level, halved per level; 0: the model's; -1: 4 on recorded data, 0 in simulation
         proposal_samples: int = 20
+        proposal_draw: str = "auto"  # "gaussian": draw the new pose from the fitted Gaussian; "mode": keep the matched pose (GMapping); "auto": mode for a sensor precise to under a cell
         proposal_sigma: tuple = (0.0, 0.0, 0.01)  # x, y (m; 0: half a cell), theta (rad)
         linear_update: float = -1.0  # m of travel between updates; -1: 0.5 on recorded data, 0 (every frame) in simulation
         angular_update: float = -1.0  # rad of turn between updates; -1: 0.25 on recorded data, 0 in simulation
@@ -100,6 +104,8 @@ class GridFastSLAM(Estimator):
                 raise ValueError(f"model must be 'field' or 'beam', got {self.model!r}")
             if not 0 <= self.resample_threshold <= 1:
                 raise ValueError("resample_threshold must be in [0, 1]")
+            if self.proposal_draw not in ("auto", "gaussian", "mode"):
+                raise ValueError(f"proposal_draw must be 'auto', 'gaussian' or 'mode', got {self.proposal_draw!r}")
             if self.proposal_samples < 1 or self.max_beams < 1:
                 raise ValueError("proposal_samples and max_beams must be >= 1")
             if not 0.5 < self.occupy_prob < 1 or not 0 < self.free_prob < 0.5:
@@ -153,8 +159,14 @@ class GridFastSLAM(Estimator):
         mp[sc.SUBCELL] = 1.0 if c.subcell else 0.0
         # the free-side test needs end points that land in the surface's own cell: a noisy sensor
         # (sigma of a cell or more) spreads them through thick walls, where it would reject most
-        front = c.front_check if c.front_check >= 0 else int(lid.range_sigma < res)
+        precise = lid.range_sigma < res
+        front = c.front_check if c.front_check >= 0 else int(precise)
         mp[sc.FRONT] = 1.0 if front else 0.0
+        # with a precise sensor the likelihood is sharper than the proposal samples' spacing, so
+        # the Gaussian fitted to them measures the spacing: keep the matched pose (GMapping), and
+        # temper the weight of 90 beams whose errors are correlated (one wall, one map error)
+        self.at_mode = c.proposal_draw == "mode" or (c.proposal_draw == "auto" and precise)
+        self.weight_gain = float(c.weight_gain) if c.weight_gain >= 0 else (PRECISE_WEIGHT_GAIN if precise else 1.0)
         self.mp = mp
         # the matcher's levels: the coarse ones widen the window and sigma (up to match_window
         # cells at the first level, halving per level), the last one is the measurement model
@@ -273,8 +285,8 @@ class GridFastSLAM(Estimator):
         z_new = rng.standard_normal((N, 3))
         new, dlogw, _ = sc.gaussian_proposal(maps.pool, maps.table, prev, matched, ok, moved, z_samp, z_new,
                                              self.prop_sigma, ranges, self.ca, self.sa, self.bidx, self.mp,
-                                             o0, o1, self.alphas, self.lo, self.hi)
-        self.logw += c.weight_gain * dlogw
+                                             o0, o1, self.alphas, self.lo, self.hi, self.at_mode)
+        self.logw += self.weight_gain * dlogw
         wu = weigh_and_resample(self.logw, c.resample_threshold, rng)
         w, ess = wu.w, wu.ess
         estimate = new[wu.best].copy()

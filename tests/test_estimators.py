@@ -341,3 +341,56 @@ def test_de_partners_are_three_distinct_others():
             assert r.min() >= 0 and r.max() < n
             assert (r != idx[:, None]).all()
             assert ((r[:, 0] != r[:, 1]) & (r[:, 0] != r[:, 2]) & (r[:, 1] != r[:, 2])).all()
+
+
+# ----------------------------------------------------------------------------- proposal draw
+def _proposal_inputs(N=6, K=9, seed=0):
+    """A particle map with one wall and a scan of it, for calling the proposal kernel directly."""
+    from algorithms.kernels import scoring as sc
+
+    spec = MapSpec(0.05, (0.0, 0.0), (120, 120))
+    maps = TiledMaps(spec, N, math.log(0.35 / 0.65), math.log(0.9 / 0.1))
+    ang = np.linspace(-1.2, 1.2, 41)
+    ca, sa = np.cos(ang), np.sin(ang)
+    pose = np.array([[2.0, 3.0, 0.0]])
+    ranges = 2.5 / np.cos(ang)  # a wall at x = 4.5
+    maps.integrate(np.repeat(pose, N, 0), ranges, ca, sa, 10.0, 10.0, 0.0)
+    mp = np.zeros(sc.N_PARAMS)
+    mp[sc.OX], mp[sc.OY], mp[sc.RES] = 0.0, 0.0, 0.05
+    mp[sc.ROWS], mp[sc.COLS] = 120, 120
+    mp[sc.MAXR], mp[sc.SIGMA], mp[sc.ZHIT], mp[sc.ZRAND], mp[sc.WIN], mp[sc.GAIN] = 10.0, 0.05, 0.95, 0.05, 1, 1.0
+    rng = np.random.default_rng(seed)
+    prev = np.repeat(pose, N, 0) - [0.3, 0.0, 0.0]
+    matched = np.repeat(pose, N, 0) + rng.normal(0, [0.01, 0.01, 0.005], (N, 3))
+    ok = np.arange(N) % 3 != 0  # every third particle's match failed: it keeps its fallback
+    fallback = matched + 0.02
+    args = (maps.pool, maps.table, prev, matched, ok, fallback, rng.standard_normal((N, K, 3)), rng.standard_normal((N, 3)),
+            np.array([0.025, 0.025, 0.01]), ranges, ca, sa, np.arange(41), mp, np.zeros(3), np.array([0.3, 0.0, 0.0]),
+            np.array([0.005, 0.005, 0.01, 0.01]), np.array([0.0, 0.0, -math.pi]), np.array([6.0, 6.0, math.pi]))
+    return args, matched, ok, fallback
+
+
+def test_proposal_at_mode_keeps_the_matched_pose_and_weighs_it_as_the_gaussian_draw_does():
+    from algorithms.kernels import scoring as sc
+
+    args, matched, ok, fallback = _proposal_inputs()
+    drawn, w_draw, _ = sc.gaussian_proposal(*args, False)
+    kept, w_mode, _ = sc.gaussian_proposal(*args, True)
+    np.testing.assert_array_equal(kept[ok], matched[ok])
+    np.testing.assert_array_equal(kept[~ok], fallback[~ok])
+    assert not np.allclose(drawn[ok], matched[ok])  # the Gaussian draw moves the particle
+    np.testing.assert_allclose(w_mode, w_draw)  # the importance weight does not depend on the draw
+
+
+@pytest.mark.parametrize("sensor, mode, gain", [("lidar-2d", True, 0.3), ("reference", False, 1.0)])
+def test_proposal_draw_and_weight_gain_follow_the_sensor_precision(sensor, mode, gain):
+    ds = dataset_for("scene_1", seed=0, sensor=sensor)
+    est = ESTIMATORS.create("fastslam", particles=4)
+    est.reset(ds.setup(), np.random.default_rng(0))
+    assert (ds.setup().lidar.range_sigma < ds.setup().map_spec.resolution) == mode
+    assert est.at_mode == mode and est.weight_gain == gain
+    est = ESTIMATORS.create("fastslam", particles=4, proposal_draw="gaussian" if mode else "mode", weight_gain=0.5)
+    est.reset(ds.setup(), np.random.default_rng(0))
+    assert est.at_mode == (not mode) and est.weight_gain == 0.5
+    with pytest.raises(ValueError, match="proposal_draw"):
+        ESTIMATORS.create("fastslam", proposal_draw="median")

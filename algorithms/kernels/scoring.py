@@ -291,7 +291,7 @@ def _chol3(a, L):
 
 @njit(cache=True, parallel=True)
 def gaussian_proposal(pool, table, prev, matched, ok, fallback, z_samp, z_new, prop_sigma,
-                      ranges, ca, sa, bidx, mp, o0, o1, alphas, lo, hi):
+                      ranges, ca, sa, bidx, mp, o0, o1, alphas, lo, hi, at_mode=False):
     """FastSLAM 2.0 / GMapping proposal around the matched pose.
 
     For particle p with ``ok[p]``: draw K poses s_k = matched + prop_sigma * z_samp[p, k], weight
@@ -300,6 +300,11 @@ def gaussian_proposal(pool, table, prev, matched, ok, fallback, z_samp, z_new, p
     Monte Carlo estimate of p(z | x_{t-1}, u) = mean_k p(z|s_k) p(s_k|x_{t-1},u) / q(s_k), so it
     stays comparable with the fallback, where the pose is the motion-model sample ``fallback[p]``
     and the weight its measurement likelihood.
+
+    With ``at_mode`` the particle keeps the matched pose itself (GMapping does) and the samples
+    only weigh it. With a likelihood sharper than the samples' spacing (a sensor precise to a
+    fraction of a cell) the fitted Gaussian measures the spacing, not the posterior, and a draw
+    from it adds a random walk of about a centimetre and a few tenths of a degree per update.
 
     Returns (new poses (N, 3), log weight increment (N,), proposal covariance trace (N,))."""
     N = prev.shape[0]
@@ -377,9 +382,14 @@ def gaussian_proposal(pool, table, prev, matched, ok, fallback, z_samp, z_new, p
         ny = mean[1] + L[1, 0] * z_new[p, 0] + L[1, 1] * z_new[p, 1]
         nt = mean[2] + L[2, 0] * z_new[p, 0] + L[2, 1] * z_new[p, 1] + L[2, 2] * z_new[p, 2]
         nx, ny = _clamp_pose(nx, ny, lo, hi)
-        out[p, 0] = nx
-        out[p, 1] = ny
-        out[p, 2] = _wrap(matched[p, 2] + nt)
+        if at_mode:
+            out[p, 0] = matched[p, 0]
+            out[p, 1] = matched[p, 1]
+            out[p, 2] = matched[p, 2]
+        else:
+            out[p, 0] = nx
+            out[p, 1] = ny
+            out[p, 2] = _wrap(matched[p, 2] + nt)
         mw = lw.max()
         acc = 0.0
         for k in range(K):
