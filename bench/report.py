@@ -42,6 +42,13 @@ PUBLISHED_REAL = {  # ../shared/data/README.md (Kuemmerle et al. 2009)
     "aces": {"odometry alone": "0.55 +- 2.68 m, 2.3 deg", "RBPF / GMapping, 50 particles": "0.060 +- 0.049 m",
              "graph mapping": "0.044 +- 0.044 m"},
 }
+# OpenSLAM GMapping (C++) on the same raw logs with 30 particles, measured on this machine kind and
+# stated in issue 10: mean +- std of the translational relation error, rotational error, CPU time
+GMAPPING_30 = {
+    "intel": {"translation (m)": "0.047 +- 0.042", "rotation (deg)": "1.9", "CPU per processed scan (ms)": "66-86"},
+    "aces": {"translation (m)": "0.055 +- 0.070", "rotation (deg)": "1.1", "CPU per processed scan (ms)": "66-86"},
+}
+REAL_ESTIMATORS = ["fastslam", "fastslam-pso", "fastslam-de", "kiss-icp", "odometry"]
 ALPHA = 0.05
 
 
@@ -519,7 +526,7 @@ def accuracy_table(df) -> pd.DataFrame:
 
 
 def table1(df) -> pd.DataFrame | None:
-    ok = df[(df["status"] == "ok") & df["estimator"].isin(FASTSLAM_VARIANTS)]
+    ok = df[(df["status"] == "ok") & df["estimator"].isin(FASTSLAM_VARIANTS) & ~df["dataset"].isin(_real_logs(df))]
     if "experiment" in ok and "main" in set(ok["experiment"]):
         ok = ok[ok["experiment"] == "main"]
     if ok.empty:
@@ -584,10 +591,15 @@ def claims(df) -> pd.DataFrame:
                      "evidence": f"{what}: median {np.median(x):.4g} vs {np.median(y):.4g} over {len(x)} paired runs, "
                                  f"Wilcoxon p = {p:.3g}" if np.isfinite(p) else f"{what}: {len(x)} pairs, no test possible"})
 
-    x, y = paired(ok, "ate_rmse", "fastslam-pso", "fastslam")
-    add("FastSLAM-PSO is more accurate than FastSLAM", x, y, True, "ATE RMSE (m)")
-    x, y = paired(ok, "ate_rmse", "fastslam-pso", "fastslam-de")
-    add("FastSLAM-PSO is more accurate than FastSLAM-DE", x, y, True, "ATE RMSE (m)")
+    # accuracy is the ATE where there is a ground-truth trajectory, else the relation error (real logs)
+    acc, acc_name = "ate_rmse", "ATE RMSE (m)"
+    if "ate_rmse" not in ok or not pd.to_numeric(ok["ate_rmse"], errors="coerce").notna().any():
+        if "rel_trans_mean" in ok:
+            acc, acc_name = "rel_trans_mean", "mean relation error (m)"
+    x, y = paired(ok, acc, "fastslam-pso", "fastslam")
+    add("FastSLAM-PSO is more accurate than FastSLAM", x, y, True, acc_name)
+    x, y = paired(ok, acc, "fastslam-pso", "fastslam-de")
+    add("FastSLAM-PSO is more accurate than FastSLAM-DE", x, y, True, acc_name)
     x, y = paired(ok, "mapping_s", "fastslam-pso", "fastslam-de")
     add("FastSLAM-PSO is faster than FastSLAM-DE", x, y, True, "mapping time (s)")
     if "ess_frac_mean" in ok:
@@ -634,22 +646,145 @@ def failures_table(df) -> pd.DataFrame:
     return t
 
 
+def _real_logs(df) -> list[str]:
+    """Datasets scored on relations (recorded logs), in a stable order."""
+    if "rel_trans_mean" not in df:
+        return []
+    ok = df[(df["status"] == "ok") & pd.to_numeric(df["rel_trans_mean"], errors="coerce").notna()]
+    return sorted(ok["dataset"].unique())
+
+
 def real_table(df):
-    ok = df[(df["status"] == "ok") & df.get("rel_trans_mean", pd.Series(dtype=float)).notna()] if "rel_trans_mean" in df else pd.DataFrame()
-    if ok.empty:
+    """Per log and run: the mean over seeds of each seed's mean relation error, with its 95 % CI,
+    beside the OpenSLAM GMapping measurement and the published figures."""
+    logs = _real_logs(df)
+    if not logs:
         return None
+    ok = df[(df["status"] == "ok") & df["dataset"].isin(logs)]
     rows = []
-    for (ds, run), g in ok.groupby(["dataset", "run"]):
-        rows.append({"log": ds, "run": run, "seeds": g["seed"].nunique(),
-                     "translation (m)": f"{g['rel_trans_mean'].mean():.3f} +- {g['rel_trans_std'].mean():.3f}",
-                     "rotation (deg)": f"{g['rel_rot_mean'].mean():.2f} +- {g['rel_rot_std'].mean():.2f}",
-                     "mapping time (s)": f"{g['mapping_s'].mean():.1f}"})
-    for ds, pub in PUBLISHED_REAL.items():
-        if ds in set(ok["dataset"]):
-            for k, v in pub.items():
-                rows.append({"log": ds, "run": f"published: {k}", "seeds": "", "translation (m)": v, "rotation (deg)": "",
-                             "mapping time (s)": ""})
-    return pd.DataFrame(rows)
+    for ds in logs:
+        d = ok[ok["dataset"] == ds]
+        order = sorted(d["run"].unique(), key=lambda r: (REAL_ESTIMATORS.index(d[d["run"] == r]["estimator"].iloc[0])
+                                                           if d[d["run"] == r]["estimator"].iloc[0] in REAL_ESTIMATORS else 99, r))
+        for run in order:
+            g = d[d["run"] == run].sort_values("seed")
+            num = lambda c: pd.to_numeric(g[c], errors="coerce") if c in g else pd.Series(dtype=float)  # noqa: E731
+            rows.append({
+                "log": ds, "run": run, "seeds": int(g["seed"].nunique()),
+                "translation (m), mean [95 % CI]": fmt_ci(g["rel_trans_mean"]),
+                "per seed (m)": " / ".join(f"{v:.3f}" for v in num("rel_trans_mean")),
+                "std over relations (m)": f"{num('rel_trans_std').mean():.3f}",
+                "rotation (deg)": fmt_ci(g["rel_rot_mean"], 2),
+                "CPU per processed scan (ms)": f"{num('cpu_ms_per_scan').mean():.1f}" if num("cpu_ms_per_scan").notna().any() else "-",
+                "N_eff / N": fmt_ci(g["ess_frac_mean"], 2) if num("ess_frac_mean").notna().any() else "-",
+            })
+        if ds in GMAPPING_30:
+            gm = GMAPPING_30[ds]
+            rows.append({"log": ds, "run": "OpenSLAM GMapping, 30 particles (measured, issue 10)", "seeds": "",
+                         "translation (m), mean [95 % CI]": gm["translation (m)"], "rotation (deg)": gm["rotation (deg)"],
+                         "CPU per processed scan (ms)": gm["CPU per processed scan (ms)"]})
+        for k, v in PUBLISHED_REAL.get(ds, {}).items():
+            rows.append({"log": ds, "run": f"published: {k}", "seeds": "", "translation (m), mean [95 % CI]": v})
+    return pd.DataFrame(rows).fillna("")
+
+
+def _crop_map(prob, spec_arr, margin=10):
+    """The observed part of a map (plus a margin), so a real log's map stays small on disk."""
+    known = np.isfinite(prob) & (np.abs(prob.astype(np.float32) - 0.5) > 1e-3)
+    if not known.any():
+        return prob, spec_arr
+    rows = np.flatnonzero(known.any(axis=1))
+    cols = np.flatnonzero(known.any(axis=0))
+    r0, r1 = max(rows[0] - margin, 0), min(rows[-1] + margin + 1, prob.shape[0])
+    c0, c1 = max(cols[0] - margin, 0), min(cols[-1] + margin + 1, prob.shape[1])
+    res, ox, oy = (float(v) for v in spec_arr)
+    return prob[r0:r1, c0:c1], np.array([res, ox + c0 * res, oy + r0 * res])
+
+
+def real_map_runs(df) -> set[str]:
+    """The runs whose maps the real-log figure draws: the first seed of each estimator per log."""
+    wanted = set()
+    for ds in _real_logs(df):
+        for e in REAL_ESTIMATORS:
+            r = _pick(df, ds, e)
+            if r is not None:
+                wanted.add(str(r["run_id"]))
+    return wanted
+
+
+def fig_real_maps(doc, df, series, log, num):
+    from .plots import draw_occupancy
+    from algorithms.types import MapSpec
+
+    rows = [(e, _pick(df, log, e)) for e in REAL_ESTIMATORS]
+    rows = [(e, r) for e, r in rows if r is not None and "traj" in series.get(str(r["run_id"]), {})]
+    if not rows:
+        return
+    fig, axes = plt.subplots(1, len(rows), figsize=(4.6 * len(rows), 4.8), squeeze=False)
+    for ax, (e, r) in zip(axes[0], rows):
+        s = series[str(r["run_id"])]
+        if "map" in s and "map_spec" in s:
+            prob, sp = s["map"].astype(np.float32), s["map_spec"]
+            spec = MapSpec(float(sp[0]), (float(sp[1]), float(sp[2])), prob.shape)
+            draw_occupancy(ax, prob, spec, prob=True)
+        tr = s["traj"]
+        ax.plot(tr[:, 0], tr[:, 1], "-", color="tab:red", lw=0.6)
+        ax.set_aspect("equal")
+        ax.set_title(f"{label(e)} (seed {int(r['seed'])})\nrelation error {float(r['rel_trans_mean']):.3f} m, "
+                     f"{float(r['rel_rot_mean']):.2f} deg", fontsize=9)
+        ax.tick_params(labelsize=7)
+    doc.fig(fig, f"fig{num}_{log}_maps", f"Figure {num}: {log}: the map each estimator's trajectory builds (one shared "
+                                         "rasteriser, the scans laid along the estimated poses) and the trajectory (red). "
+                                         "A map that doubles walls is a trajectory that failed to close a loop.")
+
+
+def fig_real_ess(doc, df, series, logs, num):
+    fig, axes = plt.subplots(1, len(logs), figsize=(5.5 * len(logs), 3.4), squeeze=False)
+    drawn = False
+    for ax, ds in zip(axes[0], logs):
+        for e in FASTSLAM_VARIANTS:
+            d = df[(df["dataset"] == ds) & (df["estimator"] == e) & (df["status"] == "ok")]
+            for k, rid in enumerate(d["run_id"]):
+                es = series.get(str(rid), {}).get("ess_frac")
+                if es is None:
+                    continue
+                es = np.asarray(es, float)
+                f = np.flatnonzero(np.isfinite(es))  # the processed scans
+                if len(f) < 2:
+                    continue
+                sm = pd.Series(es[f]).rolling(max(1, len(f) // 60), min_periods=1).mean()
+                ax.plot(f, sm, color=colour(e), lw=0.9, alpha=0.8, label=label(e) if k == 0 else None)
+                drawn = True
+        ax.set_title(ds, fontsize=9)
+        ax.set_xlabel("frame")
+        ax.set_ylabel("N_eff / N before resampling")
+        ax.set_ylim(0, 1.05)
+        ax.grid(alpha=0.3)
+    if not drawn:
+        plt.close(fig)
+        return
+    axes[0][0].legend(fontsize=7)
+    doc.fig(fig, f"fig{num}_real_ess", f"Figure {num}: effective sample size at each processed scan (one line per seed, "
+                                       "smoothed) on the real logs")
+
+
+def real_section(doc, df, series):
+    logs = _real_logs(df)
+    if not logs:
+        return
+    doc.h(2, "Real logs: relation errors (Kuemmerle et al. 2009)")
+    doc.p("Each log is scored on its ground-truth relations: for every relation the error of the estimated relative pose, "
+          "averaged over all relations of a run; the table gives the mean over seeds of these per-run means with a 95 % "
+          "t-interval, each seed's value, and the CPU time of the estimator's updates per processed scan (process CPU "
+          "time, numba's threads included; a filter that gates its updates on travel processes only some scans). "
+          "The OpenSLAM GMapping row is the C++ original run on the same raw logs with 30 particles; the published "
+          "rows are from Kuemmerle et al. (2009) with 50 particles.")
+    doc.table(real_table(df))
+    num = 20
+    for ds in logs:
+        fig_real_maps(doc, df, series, ds, num)
+        num += 1
+    fig_real_ess(doc, df, series, logs, num)
 
 
 # ----------------------------------------------------------------------------- main
@@ -696,7 +831,14 @@ def render_report(results, out=None, title=None, suite_description: str = "") ->
         d = sw[sw["estimator"] == "fastslam-pso"]
         d = d[d["seed"] == d["seed"].min()]
         wanted |= set(map(str, d["run_id"]))
-    _attach_maps(results, df, series, wanted)
+    real_wanted = real_map_runs(df)
+    _attach_maps(results, df, series, wanted | real_wanted)
+    for rid in real_wanted:
+        sr = series.get(rid, {})
+        if "map" in sr and "map_spec" in sr:
+            sr["map"], sr["map_spec"] = _crop_map(sr["map"], sr["map_spec"])
+        sr.pop("own_map", None)
+        sr.pop("own_map_spec", None)
 
     doc = Doc(out)
     if title is None and not suite_description:
@@ -724,15 +866,16 @@ def render_report(results, out=None, title=None, suite_description: str = "") ->
     if not ct.empty:
         doc.table(ct, "Verdict at the 5 % level of a two-sided test; 'not significant' means the data neither support nor contradict the claim.")
 
-    doc.h(2, "Figure 1: the scenes")
     if figure_scenes:
+        doc.h(2, "Figure 1: the scenes")
         from .plots import plot_scenes
 
         p = plot_scenes(figure_scenes[:3], out=out / "figures" / "fig1_scenes.png")
         doc.figures.append(p)
         doc.blocks.append(("fig", "figures/fig1_scenes.png", "Figure 1: the scenes, obstacles gray, free space white, with route and landmarks"))
 
-    doc.h(2, "Figures 2-7: maps, trajectories, X and Y over time")
+    if figure_scenes:
+        doc.h(2, "Figures 2-7: maps, trajectories, X and Y over time")
     paper_num = {"scene_1": 2, "scene_2": 4, "scene_3": 6}
     extra = 11
     for sc in figure_scenes:
@@ -759,7 +902,8 @@ def render_report(results, out=None, title=None, suite_description: str = "") ->
         doc.table(ctab)
 
     doc.h(2, "Particle degeneration")
-    fig_degeneration(doc, df, series, figure_scenes[:3] or scenes)
+    if figure_scenes:
+        fig_degeneration(doc, df, series, figure_scenes[:3])
     if "ess_frac_mean" in df:
         ok = df[(df["status"] == "ok") & df["ess_frac_mean"].notna()]
         if not ok.empty:
@@ -788,20 +932,21 @@ def render_report(results, out=None, title=None, suite_description: str = "") ->
                 rows.append({"run": run, "noise": noise, "ATE RMSE (m)": fmt_ci(g["ate_rmse"]), "seeds": g["seed"].nunique()})
             doc.table(pd.DataFrame(rows))
 
-    rt = real_table(df)
-    if rt is not None:
-        doc.h(2, "Real logs: relation errors (Kuemmerle et al. 2009)")
-        doc.table(rt, "mean +- std over all relations, averaged over seeds; published figures from ../shared/data/README.md")
+    real_section(doc, df, series)
 
     doc.h(2, "Per-step cost")
     ok = df[df["status"] == "ok"]
     if "step_median_ms" in ok and not ok.empty:
-        g = ok.groupby(["dataset", "run"]).agg(step_median_ms=("step_median_ms", "mean"), step_max_ms=("step_max_ms", "max"),
-                                               mapping_s=("mapping_s", "mean"), peak_rss_mb=("peak_rss_mb", "max")).reset_index()
-        for c in ("step_median_ms", "step_max_ms", "mapping_s", "peak_rss_mb"):
+        agg = dict(step_median_ms=("step_median_ms", "mean"), step_max_ms=("step_max_ms", "max"),
+                   mapping_s=("mapping_s", "mean"), peak_rss_mb=("peak_rss_mb", "max"))
+        if "cpu_s" in ok and pd.to_numeric(ok["cpu_s"], errors="coerce").notna().any():
+            agg["cpu_s"] = ("cpu_s", "mean")
+        g = ok.groupby(["dataset", "run"]).agg(**agg).reset_index()
+        for c in agg:
             g[c] = g[c].map(lambda v: f"{v:.3g}")
         doc.table(g.rename(columns={"step_median_ms": "step median (ms)", "step_max_ms": "step max (ms)",
-                                    "mapping_s": "mapping time (s)", "peak_rss_mb": "peak memory (MB, process)"}))
+                                    "mapping_s": "mapping time (s)", "cpu_s": "CPU time (s)",
+                                    "peak_rss_mb": "peak memory (MB, process)"}))
 
     md = out / "README.md"
     md.write_text(doc.markdown())

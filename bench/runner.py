@@ -150,9 +150,12 @@ def _execute(spec, rec, payload, t_start):
     covs = []
     diag_rows = []
     limit = spec.time_limit
+    cpu_t = np.empty(T)
     for k, frame in enumerate(ds.frames()):
         t1 = time.perf_counter()
+        c1 = time.process_time()  # the whole process: numba's worker threads included
         online[k] = est.step(frame)
+        cpu_t[k] = time.process_time() - c1
         step_t[k] = time.perf_counter() - t1
         cov = est.covariance()
         covs.append(cov)
@@ -166,6 +169,11 @@ def _execute(spec, rec, payload, t_start):
     final = est.trajectory()
     final = online if final is None else np.asarray(final, float)
     rec["mapping_s"] = float(step_t.sum())
+    rec["cpu_s"] = float(cpu_t.sum())
+    # a filter that gates its updates says which frames it processed ("updated"); others process every one
+    processed = sum(1 for d in diag_rows if d.get("updated", True))
+    rec["processed_scans"] = int(processed)
+    rec["cpu_ms_per_scan"] = float(cpu_t.sum() / max(processed, 1) * 1e3)
     rec["step_median_ms"] = float(np.median(step_t) * 1e3)
     rec["step_max_ms"] = float(np.max(step_t) * 1e3)
     payload["t"] = ds.t
