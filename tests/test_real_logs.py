@@ -32,10 +32,11 @@ def test_fastslam_closes_the_first_aces_loop_with_default_parameters(aces_slice)
     odo = relation_error(ds.odom, ds.relations)["rel_trans_mean"]
     err = relation_error(traj, ds.relations)
     loop_err = relation_error(traj, loops)["rel_trans_mean"]
-    # measured on this slice and seed: 0.054 m over all relations (dead reckoning 0.165 m) and
-    # 0.94 m on the loop-closure pairs (dead reckoning 13.3 m): the loop is caught but not yet
-    # closed to the centimetre, which is what issue 10 still asks
-    assert err["rel_trans_mean"] < 0.09, err
+    # measured on this slice with seeds 0 / 1 / 2 / 3: 0.054 / 0.052 / 0.056 / 0.054 m over all
+    # relations (dead reckoning 0.165 m), 0.86 / 0.54 / 1.15 / 0.83 m on the loop-closure pairs
+    # (dead reckoning 13.3 m) and 0.99 deg: the loop is caught, but the trajectory comes back
+    # about a metre short along the corridor (the filter's along-track shrink, issue 10's note)
+    assert err["rel_trans_mean"] < 0.065, err
     assert err["rel_trans_mean"] < 0.6 * odo
-    assert loop_err < 1.5, loop_err
-    assert err["rel_rot_mean"] < 2.0
+    assert loop_err < 1.2, loop_err
+    assert err["rel_rot_mean"] < 1.5
