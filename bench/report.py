@@ -557,7 +557,7 @@ def comparisons(df) -> pd.DataFrame:
     rows = []
     pairs_ = [("fastslam-pso", "fastslam"), ("fastslam-de", "fastslam"), ("fastslam-pso", "fastslam-de")]
     scopes = [("all scenes, seeds and N", None)] + [(sc, sc) for sc in sorted(ok["dataset"].unique())]
-    for metric, mname in (("ate_rmse", "ATE RMSE"), ("mapping_s", "mapping time")):
+    for metric, mname in (("ate_rmse", "ATE RMSE"), ("rel_trans_mean", "mean relation error"), ("mapping_s", "mapping time")):
         if metric not in ok:
             continue
         for a, b in pairs_:
@@ -866,6 +866,8 @@ def render_report(results, out=None, title=None, suite_description: str = "") ->
     if not ct.empty:
         doc.table(ct, "Verdict at the 5 % level of a two-sided test; 'not significant' means the data neither support nor contradict the claim.")
 
+    real_section(doc, df, series)
+
     if figure_scenes:
         doc.h(2, "Figure 1: the scenes")
         from .plots import plot_scenes
@@ -932,7 +934,6 @@ def render_report(results, out=None, title=None, suite_description: str = "") ->
                 rows.append({"run": run, "noise": noise, "ATE RMSE (m)": fmt_ci(g["ate_rmse"]), "seeds": g["seed"].nunique()})
             doc.table(pd.DataFrame(rows))
 
-    real_section(doc, df, series)
 
     doc.h(2, "Per-step cost")
     ok = df[df["status"] == "ok"]

@@ -122,3 +122,45 @@ def test_a_rerendered_report_keeps_its_suites_heading():
     assert _suite_heading(pd.DataFrame({"suite": ["smoke", "smoke"]})) == ("fastslam-bench: smoke suite", smoke.description)
     assert _suite_heading(pd.DataFrame({"suite": ["smoke", "paper"]})) == (None, "")  # mixed: the default title
     assert _suite_heading(pd.DataFrame({"suite": ["not-a-suite"]})) == (None, "")
+
+
+# ----------------------------------------------------------------------------- real logs
+@pytest.fixture(scope="module")
+def rendered_real(tmp_path_factory):
+    from conftest import SHARED
+
+    log = SHARED / "real" / "aces.raw.log.gz"
+    if not log.exists():
+        pytest.skip(f"{log} not present")
+    d = tmp_path_factory.mktemp("real")
+    (d / "r.toml").write_text(f'name = "r"\nseeds = [0, 1]\n[[experiment]]\nname = "real"\nlogs = ["{log}"]\n'
+                              'estimators = ["fastslam", "odometry"]\nparams = { particles = 8 }\nmax_frames = 700\n')
+    run_specs(load_suite(d / "r.toml").runs, d / "res", jobs=1, progress=False)
+    return d, render_report(d / "res", d / "report", title="real mini")
+
+
+def test_real_log_report_shows_relation_errors_per_seed_beside_gmapping(rendered_real):
+    d, rep = rendered_real
+    df = load_results(d / "res")
+    md = rep["markdown"].read_text()
+    section = md.split("## Real logs", 1)[1].split("\n## ", 1)[0]
+    fs = df[df["estimator"] == "fastslam"].sort_values("seed")
+    row = next(line for line in section.splitlines() if line.startswith("| aces ") and "| fastslam" in line)
+    assert " / ".join(f"{v:.3f}" for v in fs["rel_trans_mean"]) in row  # each seed's value
+    assert fmt_ci(fs["rel_trans_mean"]) in row  # the mean with its 95 % interval
+    assert f"{fs['cpu_ms_per_scan'].mean():.1f}" in row
+    assert (fs["processed_scans"] < 700).all()  # gated updates: only some of the 700 scans are processed
+    odo = df[df["estimator"] == "odometry"].iloc[0]
+    assert odo["processed_scans"] == 700  # an estimator without gating processes every scan
+    assert "OpenSLAM GMapping, 30 particles" in section and "0.055 +- 0.070" in section
+    figs = {p.name for p in (rep["out"] / "figures").iterdir()}
+    assert any(f.endswith("_aces_maps.png") for f in figs) and any(f.endswith("_real_ess.png") for f in figs)
+    assert "Figure 1: the scenes" not in md  # no scene figures for a log
+
+
+def test_real_log_report_regenerates_from_its_compact_results(rendered_real, tmp_path):
+    d, rep = rendered_real
+    again = render_report(rep["out"], tmp_path / "again", title="real mini")
+    strip = lambda s: "\n".join(l for l in s.splitlines() if "Rendered" not in l)  # noqa: E731
+    assert strip(again["markdown"].read_text()) == strip(rep["markdown"].read_text())
+    assert again["figures"] == rep["figures"]
