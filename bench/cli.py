@@ -12,7 +12,7 @@ from tabulate import tabulate
 
 from algorithms.registry import RegistryError
 
-from .errors import BenchError
+from .errors import BenchError, check_writable
 
 
 def _print_table(rows: list[dict], as_json: bool, keys=None):
@@ -40,6 +40,8 @@ def cmd_scenes(args):
 def cmd_simulate(args):
     from .simulate import dataset_for, simulate
 
+    if args.output:
+        check_writable(Path(args.output).parent, "output folder")
     ds = simulate(args.scene, seed=args.seed, sensor=args.sensor, noise=args.noise, odom_noise=args.odom_noise) if args.no_cache \
         else dataset_for(args.scene, seed=args.seed, sensor=args.sensor, noise=args.noise, odom_noise=args.odom_noise)
     out = args.output or f"{ds.name}-{ds.meta['sensor']}-s{args.seed}.npz"
@@ -77,9 +79,9 @@ def cmd_export(args):
     from .formats import write_map, write_tum
     from .sources import open_dataset
 
-    ds = open_dataset(args.dataset, seed=args.seed, sensor=args.sensor, noise=args.noise)
     out = Path(args.output)
-    out.mkdir(parents=True, exist_ok=True)
+    check_writable(out, "export folder")
+    ds = open_dataset(args.dataset, seed=args.seed, sensor=args.sensor, noise=args.noise)
     written = [write_carmen(ds, out / f"{ds.name}.log")]
     if ds.has_ground_truth:
         written.append(write_tum(out / f"{ds.name}.gt.tum", ds.t, ds.gt))

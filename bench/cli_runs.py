@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 from tabulate import tabulate
 
-from .errors import BenchError, ConfigError
+from .errors import BenchError, ConfigError, check_writable
 
 
 def _plugins(args):
@@ -59,13 +59,52 @@ def _parse_params(items):
     return out
 
 
+def _check_counts(args):
+    """Options that would give a misleading run rather than an error: refuse them up front."""
+    mf = getattr(args, "max_frames", None)
+    if mf is not None and mf < 1:
+        raise ConfigError(f"--max-frames {mf}: give a number of frames >= 1 (omit it for the whole dataset)")
+    tl = getattr(args, "time_limit", None)
+    if tl is not None and not tl >= 0:
+        raise ConfigError(f"--time-limit {tl:g}: give seconds >= 0 (0: no limit)")
+    jobs = getattr(args, "jobs", None)
+    if jobs is not None and jobs < 1:
+        raise ConfigError(f"--jobs {jobs}: give a number of processes >= 1 (omit it for all cores)")
+
+
+def _check_estimator(name, params):
+    """Build the estimator's configuration and its optimiser's now, so a bad name or value is an
+    error before any work is done, not a failed run."""
+    from algorithms import ESTIMATORS, OPTIMISERS
+
+    from .suites import nest_params
+
+    est = ESTIMATORS.create(name, **nest_params(params))
+    cfg = getattr(est, "config", None)
+    opt = getattr(cfg, "optimiser", None)
+    if isinstance(opt, str):
+        OPTIMISERS.create(opt, **(getattr(cfg, "optimiser_params", None) or {}))
+
+
 def _spec_for(args):
     from .sources import is_log
     from .suites import DataSpec, RunSpec, parse_estimator
 
+    _check_counts(args)
+    if args.sensor:
+        from .sensors import get_profile
+
+        get_profile(args.sensor)
+    if args.noise:
+        from .sensors import NoiseModel
+
+        NoiseModel.parse(args.noise)
     name, inline = parse_estimator(args.estimator)
     params = {**inline, **_parse_params(args.param)}
     ref = str(args.dataset)
+    from .sources import check_dataset_ref
+
+    check_dataset_ref(ref)
     p = Path(ref)
     kind = "file" if p.suffix == ".npz" else ("log" if is_log(p) else "scene")
     ds = DataSpec(kind=kind, ref=str(p.resolve()) if kind != "scene" else ref, sensor=args.sensor, noise=args.noise,
@@ -75,6 +114,7 @@ def _spec_for(args):
     from .suites import normalise_params
 
     params = normalise_params(ESTIMATORS.get(name), params)  # fails early on a bad parameter
+    _check_estimator(name, params)
     return RunSpec(suite="slam", experiment="slam", estimator=name, params=tuple(sorted(params.items())), data=ds,
                    seed=args.seed, time_limit=args.time_limit or 0.0)
 
@@ -98,15 +138,17 @@ def cmd_slam(args):
 
     plugins = _plugins(args)
     spec = _spec_for(args)
+    out = Path(args.output or f"results/slam/{spec.data.label}-{spec.estimator}-s{spec.seed}")
+    check_writable(out, "results folder")
     print(f"running {spec.name} on {spec.data.label} (seed {spec.seed}) ...", file=sys.stderr)
     payload = execute(spec, plugins=plugins)
     rec = payload["record"]
-    out = Path(args.output or f"results/slam/{spec.data.label}-{spec.estimator}-s{spec.seed}")
     store = ResultStore(out)
     from .runner import code_version
 
-    rid = spec.run_id(code_version())
-    store.write(rid, spec, payload)
+    cv = code_version(plugins)
+    rid = spec.run_id(cv)
+    store.write(rid, spec, payload, code=cv)
     if args.json:
         print(json.dumps({k: v for k, v in rec.items()}, indent=2, default=str))
     else:
@@ -128,25 +170,45 @@ def cmd_run(args):
     from .runner import load_results, run_specs
     from .suites import load_suite
 
+    _check_counts(args)
     plugins = _plugins(args)
     suite = load_suite(args.suite)
     specs = suite.runs
     if args.max_frames or args.seeds:
         import dataclasses
 
-        seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else None
+        try:
+            seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else None
+        except ValueError:
+            raise ConfigError(f"--seeds {args.seeds!r}: give comma-separated integers, e.g. 0,1,2") from None
         specs = [dataclasses.replace(s, data=dataclasses.replace(s.data, max_frames=args.max_frames or s.data.max_frames))
                  for s in specs if seeds is None or s.seed in seeds]
+        if not specs:
+            have = sorted({s.seed for s in suite.runs})
+            raise ConfigError(f"--seeds {args.seeds}: no run of suite {suite.name} has these seeds (its seeds: "
+                              f"{', '.join(map(str, have))})")
     out = Path(args.output or f"results/{suite.name}")
-    print(f"suite {suite.name}: {len(specs)} runs -> {out}", file=sys.stderr)
+    check_writable(out, "results folder")
+    if not args.no_report:
+        check_writable(Path(args.report or f"reports/{suite.name}"), "report folder")
+    from .runner import unique_specs
+
+    unique, dup = unique_specs(specs, plugins)
+    print(f"suite {suite.name}: {len(unique)} runs" + (f" ({dup} duplicate{'s' if dup != 1 else ''} merged)" if dup else "") + f" -> {out}",
+          file=sys.stderr)
     try:
-        summary = run_specs(specs, out, jobs=args.jobs, scheduler=args.scheduler, progress=not args.quiet, plugins=plugins)
+        summary = run_specs(unique, out, jobs=args.jobs, scheduler=args.scheduler, progress=not args.quiet, plugins=plugins,
+                            retry_failed=args.retry_failed)
     except KeyboardInterrupt:
         done = len(list((out / "runs").glob("*/record.json"))) if (out / "runs").exists() else 0
         print(f"fastslam-bench: interrupted; {done} finished runs are kept in {out}: run again to resume", file=sys.stderr)
         return 130
+    already = f"{summary['skipped_done']} already done"
+    if summary["failed_done"]:
+        already += f" ({summary['failed_done']} of them failed or timed out: --retry-failed runs them again)"
+    retried = f", {summary['retried']} retried" if summary["retried"] else ""
     print(f"done: {summary['ok']} ok, {summary['failed']} failed, {summary['timeout']} timed out, "
-          f"{summary['skipped']} skipped, {summary['skipped_done']} already done", file=sys.stderr)
+          f"{summary['skipped']} skipped{retried}, {already}", file=sys.stderr)
     df = load_results(out)
     if not args.quiet:
         _print_summary(df)
@@ -222,6 +284,8 @@ def cmd_evaluate(args):
 def cmd_report(args):
     from .report import render_report
 
+    if args.output:
+        check_writable(Path(args.output), "report folder")
     rep = render_report(args.results, args.output, title=args.title)
     print(f"wrote {rep['markdown']} and {rep['html']} ({rep['figures']} figures)")
 
@@ -258,6 +322,8 @@ def add_parsers(sub):
     sp.add_argument("--no-report", action="store_true")
     sp.add_argument("--max-frames", type=int, help="truncate every dataset (quick looks)")
     sp.add_argument("--seeds", help="comma-separated subset of the suite's seeds")
+    sp.add_argument("--retry-failed", action="store_true",
+                    help="run again the runs stored as failed, timed out or damaged (after fixing their cause)")
     sp.add_argument("--plugin", action="append", help="a .py file or module that registers estimators/optimisers")
     sp.add_argument("-q", "--quiet", action="store_true")
     sp.set_defaults(func=cmd_run)

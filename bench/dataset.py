@@ -276,6 +276,10 @@ class Dataset:
         spec = MapSpec(float(m[0]), (float(m[1]), float(m[2])), (int(m[3]), int(m[4])))
         lidar = None
         if "ranges" in a:
+            for req in ("lidar", "angles"):
+                if req not in a:
+                    raise DatasetError(located(path, req, "missing array: a dataset with ranges needs the lidar's geometry "
+                                                     "(lidar = [max_range, min_range, range_sigma], angles)"))
             lv = a["lidar"]
             lidar = LidarSpec(angles=a["angles"], max_range=float(lv[0]), min_range=float(lv[1]), range_sigma=float(lv[2]))
         ls = None

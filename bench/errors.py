@@ -24,3 +24,37 @@ def located(path, field: str | None, message: str) -> str:
     if field:
         where += f": {field}"
     return f"{where}: {message}"
+
+
+def read_text(path, what: str, error: type = BenchError) -> str:
+    """The text of ``path``; a one-line ``error`` naming it when it is missing, a folder, unreadable
+    or not text (a PNG given where a suite or a log is expected)."""
+    from pathlib import Path
+
+    p = Path(path)
+    if not p.exists():
+        raise error(located(p, None, f"{what} not found"))
+    if p.is_dir():
+        raise error(located(p, None, f"is a folder, expected a {what}"))
+    try:
+        return p.read_text(encoding="utf-8")
+    except UnicodeDecodeError as e:
+        raise error(located(p, None, f"not a text file (byte {e.start} is not UTF-8): expected a {what}")) from None
+    except OSError as e:
+        raise error(located(p, None, f"cannot read the {what}: {e.strerror or e}")) from None
+
+
+def check_writable(path, what: str = "output folder") -> None:
+    """Make sure ``path`` is (or can become) a folder this process can write, before any work is done."""
+    import tempfile
+    from pathlib import Path
+
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ConfigError(located(p, None, f"is a file, expected an {what}"))
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=p, prefix=".write-test-"):
+            pass
+    except OSError as e:
+        raise ConfigError(located(p, None, f"cannot write the {what}: {e.strerror or e}")) from None

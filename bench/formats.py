@@ -8,7 +8,7 @@ import numpy as np
 
 from algorithms.types import MapSpec
 
-from .errors import DatasetError, located
+from .errors import DatasetError, located, read_text
 
 
 def write_tum(path, t, poses) -> Path:
@@ -28,24 +28,26 @@ def write_tum(path, t, poses) -> Path:
 def read_tum(path) -> tuple[np.ndarray, np.ndarray]:
     """Read a TUM file: (t (N,), planar poses (N, 3)); yaw from the quaternion."""
     path = Path(path)
-    if not path.exists():
-        raise DatasetError(located(path, None, "trajectory file not found"))
+    text = read_text(path, "trajectory file (TUM)", DatasetError)
     rows = []
-    with open(path) as fh:
-        for lineno, line in enumerate(fh, 1):
-            s = line.strip()
-            if not s or s.startswith("#"):
-                continue
-            tok = s.replace(",", " ").split()
-            if len(tok) != 8:
-                raise DatasetError(located(f"{path}:{lineno}", "TUM line", f"expected 8 numbers 't x y z qx qy qz qw', got {len(tok)}: {s[:60]!r}"))
-            try:
-                v = [float(x) for x in tok]
-            except ValueError:
-                raise DatasetError(located(f"{path}:{lineno}", "TUM line", f"not a number in {s[:60]!r}")) from None
-            if not all(math.isfinite(x) for x in v):
-                raise DatasetError(located(f"{path}:{lineno}", "TUM line", "value is not finite"))
-            rows.append(v)
+    for lineno, line in enumerate(text.splitlines(), 1):
+        s = line.strip()
+        if not s or s.startswith("#"):
+            continue
+        tok = s.replace(",", " ").split()
+        if len(tok) != 8:
+            raise DatasetError(located(f"{path}:{lineno}", "TUM line", f"expected 8 numbers 't x y z qx qy qz qw', got {len(tok)}: {s[:60]!r}"))
+        try:
+            v = [float(x) for x in tok]
+        except ValueError:
+            raise DatasetError(located(f"{path}:{lineno}", "TUM line", f"not a number in {s[:60]!r}")) from None
+        if not all(math.isfinite(x) for x in v):
+            raise DatasetError(located(f"{path}:{lineno}", "TUM line", "value is not finite"))
+        qn = math.sqrt(sum(q * q for q in v[4:8]))
+        if qn < 1e-9:
+            raise DatasetError(located(f"{path}:{lineno}", "quaternion", "qx qy qz qw is zero: it gives no rotation"))
+        v[4:8] = [q / qn for q in v[4:8]]  # as evo: a quaternion is a rotation up to its scale
+        rows.append(v)
     if not rows:
         raise DatasetError(located(path, None, "no poses in trajectory file"))
     a = np.array(rows)

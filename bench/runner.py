@@ -32,9 +32,28 @@ _CODE_FILES = ("algorithms", "bench/simulate.py", "bench/scene.py", "bench/senso
 
 
 @functools.lru_cache(maxsize=1)
-def code_version() -> str:
-    """Hash of the code and scene files that determine a run's result."""
+def _plugin_source(p: str) -> Path | None:
+    """The file a plugin (a .py path or an importable module) is loaded from."""
+    if str(p).endswith(".py"):
+        return Path(p)
+    import importlib.util
+
+    try:
+        spec = importlib.util.find_spec(str(p))
+    except (ImportError, ValueError):
+        return None
+    return Path(spec.origin) if spec is not None and spec.origin else None
+
+
+def code_version(plugins: tuple = ()) -> str:
+    """Hash of the code and scene files that determine a run's result, and of the plugin files the
+    runs load (an edited plugin makes its runs new ones)."""
     h = hashlib.sha1()
+    for plug in plugins:
+        f = _plugin_source(plug)
+        if f is not None and f.is_file():
+            h.update(b"plugin:" + f.name.encode())
+            h.update(f.read_bytes())
     for rel in _CODE_FILES:
         p = PROJECT_ROOT / rel
         files = sorted(p.rglob("*")) if p.is_dir() else [p]
@@ -262,6 +281,16 @@ class ResultStore:
             return set()
         return {p.parent.name for p in _records(self.runs)}
 
+    def statuses(self) -> dict[str, str]:
+        """Run id -> status of every stored run; 'damaged' where its record cannot be read."""
+        out = {}
+        for p in _records(self.runs) if self.runs.exists() else ():
+            try:
+                out[p.parent.name] = str(json.loads(p.read_text()).get("status", "damaged"))
+            except (OSError, ValueError):
+                out[p.parent.name] = "damaged"
+        return out
+
     def clean_stale(self) -> int:
         """Remove the half-written run folders of writers that no longer exist (a run killed
         between writing its files and moving them into place); returns how many."""
@@ -276,12 +305,12 @@ class ResultStore:
                 n += 1
         return n
 
-    def write(self, run_id: str, spec, payload: dict):
+    def write(self, run_id: str, spec, payload: dict, code: str | None = None):
         from .formats import write_map, write_tum
 
         rec = dict(payload["record"])
         rec["run_id"] = run_id
-        rec["code_version"] = code_version()
+        rec["code_version"] = code or code_version()
         rec["spec"] = json.dumps({**asdict(spec), "params": [list(p) for p in spec.params]}, default=str)
         self.runs.mkdir(parents=True, exist_ok=True)
         tmp = self.runs / f".tmp-{run_id}-{os.getpid()}"
@@ -395,22 +424,46 @@ def _init_worker(threads, plugins):
         load_plugin(p)
 
 
-def run_specs(specs, out, jobs: int | None = None, scheduler: str | None = None, progress: bool = True,
-              plugins: tuple = ()) -> dict:
-    """Run the specs not yet in ``out``; returns counts. Finished runs are kept on any exit."""
-    store = ResultStore(out)
-    cv = code_version()
-    store.clean_stale()
-    done = store.done()
-    todo, seen = [], set()
+FAILED_STATUSES = ("failed", "timeout", "damaged")
+
+
+def unique_specs(specs, plugins: tuple = ()) -> tuple[list, int]:
+    """The specs with duplicates (the same run id) merged, and how many were merged."""
+    cv = code_version(plugins)
+    seen, out = set(), []
     for s in specs:
         rid = s.run_id(cv)
-        if rid in done or rid in seen:
+        if rid not in seen:
+            seen.add(rid)
+            out.append(s)
+    return out, len(specs) - len(out)
+
+
+def run_specs(specs, out, jobs: int | None = None, scheduler: str | None = None, progress: bool = True,
+              plugins: tuple = (), retry_failed: bool = False) -> dict:
+    """Run the specs not yet in ``out``; returns counts. Finished runs are kept on any exit. A run
+    stored as failed, timed out or damaged counts as done (and is counted in ``failed_done``)
+    unless ``retry_failed``, which runs it again."""
+    store = ResultStore(out)
+    cv = code_version(plugins)
+    store.clean_stale()
+    status = store.statuses()
+    retry = {r for r, s in status.items() if s in FAILED_STATUSES} if retry_failed else set()
+    todo, seen = [], set()
+    failed_done = 0
+    for s in specs:
+        rid = s.run_id(cv)
+        if rid in seen:
             continue
         seen.add(rid)
+        if rid in status and rid not in retry:
+            failed_done += status[rid] in FAILED_STATUSES
+            continue
         todo.append((rid, s))
     todo.sort(key=lambda item: -_cost(item[1]))  # longest first: the pool's tail stays short
-    summary = {"total": len(specs), "skipped_done": len(specs) - len(todo), "ok": 0, "failed": 0, "skipped": 0, "timeout": 0}
+    summary = {"total": len(seen), "duplicates": len(specs) - len(seen), "skipped_done": len(seen) - len(todo),
+               "failed_done": failed_done, "retried": sum(1 for rid, _ in todo if rid in retry),
+               "ok": 0, "failed": 0, "skipped": 0, "timeout": 0}
     if not todo:
         return summary
     jobs = jobs or os.cpu_count() or 1
@@ -421,7 +474,7 @@ def run_specs(specs, out, jobs: int | None = None, scheduler: str | None = None,
                mininterval=0.5 if tty else 10.0)
 
     def record(rid, spec, payload):
-        store.write(rid, spec, payload)
+        store.write(rid, spec, payload, code=cv)
         st = payload["record"]["status"]
         summary[st] = summary.get(st, 0) + 1
         bar.update(1)

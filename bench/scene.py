@@ -17,7 +17,7 @@ import numpy as np
 from algorithms.types import MapSpec, wrap_angle
 
 from . import PROJECT_ROOT
-from .errors import SceneError, located
+from .errors import SceneError, located, read_text
 
 SCENE_KEYS = {"title", "description", "image", "size", "resolution", "origin", "start", "landmarks",
               "route", "motion", "sensor", "source"}
@@ -157,9 +157,9 @@ def read_occupancy_image(path: Path) -> np.ndarray:
 
 def load_scene(name_or_path) -> Scene:
     path = resolve_scene_path(name_or_path)
+    text = read_text(path, "scene file (.toml)", SceneError)
     try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise SceneError(located(path, None, f"not valid TOML: {e}")) from None
     _check_keys(path, data, SCENE_KEYS)

@@ -20,9 +20,35 @@ def is_log(path: Path) -> bool:
     return name.endswith(LOG_SUFFIXES)
 
 
+def _check_kind(p: Path):
+    if p.is_dir() and p.suffix != ".toml":
+        raise DatasetError(f"{p}: is a folder, expected a scene .toml, a dataset .npz or a CARMEN log (.log/.clf[.gz])")
+    if p.exists() and p.suffix not in (".toml", ".npz") and not is_log(p):
+        raise DatasetError(f"{p}: cannot tell the format: expected a scene .toml, a dataset .npz or a CARMEN log (.log/.clf[.gz])")
+
+
+def check_dataset_ref(ref) -> None:
+    """Fail now, in one line, on a dataset reference that cannot be opened (a folder, a picture, a
+    missing file, a malformed scene), without reading a whole log or simulating a scene."""
+    p = Path(str(ref))
+    _check_kind(p)
+    if p.suffix == ".npz" or is_log(p):
+        if not p.exists():
+            raise DatasetError(f"{p}: {'dataset file' if p.suffix == '.npz' else 'log file'} not found")
+        if p.is_dir():
+            raise DatasetError(f"{p}: is a folder, expected a file")
+        return
+    if not is_scene_ref(ref):
+        raise DatasetError(f"{ref}: no such scene, dataset file or log (scenes: {', '.join(list_scenes())})")
+    from .scene import load_scene
+
+    load_scene(ref)
+
+
 def open_dataset(ref, seed: int = 0, sensor: str | None = None, noise: str | None = None, odom_noise: float = 1.0,
                  resolution: float = 0.05, max_frames: int | None = None) -> Dataset:
     p = Path(str(ref))
+    _check_kind(p)
     if p.suffix == ".npz":
         ds = Dataset.load(p)
     elif is_log(p):

@@ -17,7 +17,7 @@ from pathlib import Path
 from algorithms import ESTIMATORS, RegistryError, instance_name
 
 from . import PROJECT_ROOT
-from .errors import ConfigError, located
+from .errors import ConfigError, located, read_text
 from .scene import is_scene_ref
 from .sensors import NoiseModel
 
@@ -145,8 +145,9 @@ def _as_list(v):
 
 def load_suite(name_or_path) -> Suite:
     path = resolve_suite_path(name_or_path)
+    text = read_text(path, "suite file (.toml)", ConfigError)
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(located(path, None, f"not valid TOML: {e}")) from None
     for k in data:
@@ -222,7 +223,12 @@ def _expand(path, where, suite_name, e, top_seeds, top_limit):
             raise ConfigError(located(path, f"{where}.sensor", str(err))) from None
     odom = e.get("odom_noise", 1.0)
     maxf = e.get("max_frames")
-    limit = float(e.get("time_limit", top_limit) or 0)
+    if maxf is not None and (not isinstance(maxf, int) or isinstance(maxf, bool) or maxf < 1):
+        raise ConfigError(located(path, f"{where}.max_frames", f"expected a whole number of frames >= 1, got {maxf!r}"))
+    limit = e.get("time_limit", top_limit) or 0
+    if isinstance(limit, bool) or not isinstance(limit, (int, float)) or limit < 0:
+        raise ConfigError(located(path, f"{where}.time_limit", f"expected seconds >= 0 (0: no limit), got {limit!r}"))
+    limit = float(limit)
     res = float(e.get("resolution", 0.05))
     used = set()
     specs = []

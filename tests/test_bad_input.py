@@ -120,3 +120,93 @@ def test_scenes_listing_and_plot(tmp_path, capsys):
     assert s2["steps"] == 667 and s2["width_m"] == pytest.approx(53.3)
     rc, out, _ = run_cli(capsys, "plot-scenes", "-o", tmp_path / "f1.png")
     assert rc == 0 and (tmp_path / "f1.png").stat().st_size > 10000
+
+
+# ----------------------------------------------------------------------------- issue 14: refused up front
+def test_an_output_path_that_is_a_file_is_refused_before_any_work(tmp_path, capsys):
+    blocker = tmp_path / "taken"
+    blocker.write_text("a file, not a folder")
+    one_line_error(capsys, "slam", "scene_1", "-e", "odometry", "--max-frames", "3", "-o", blocker,
+                   match=[str(blocker), "is a file"])
+    one_line_error(capsys, "run", "smoke", "-o", blocker, match=[str(blocker), "is a file"])
+    one_line_error(capsys, "run", "smoke", "-o", tmp_path / "res", "--report", blocker, match=[str(blocker), "report folder"])
+    assert not (tmp_path / "res" / "runs").exists()  # refused before a run was computed
+    one_line_error(capsys, "export", "scene_1", "-o", blocker, match=[str(blocker), "is a file"])
+    one_line_error(capsys, "report", ROOT / "reports" / "paper", "-o", blocker, match=[str(blocker), "is a file"])
+
+
+@pytest.mark.parametrize("what", ["png", "folder"])
+def test_a_picture_or_a_folder_where_a_dataset_or_suite_is_expected(tmp_path, capsys, what):
+    if what == "png":
+        bad = tmp_path / "picture.png"
+        shutil.copy(ROOT / "scenes" / "scene_1.png", bad)
+    else:
+        bad = tmp_path / "a_folder"
+        bad.mkdir()
+    one_line_error(capsys, "info", bad, match=[str(bad)])
+    one_line_error(capsys, "slam", bad, "-e", "odometry", "-o", tmp_path / "o", match=[str(bad)])
+    one_line_error(capsys, "run", bad, "--no-report", match=[str(bad), "suite"])
+    as_toml = tmp_path / ("binary.toml" if what == "png" else "folder.toml")
+    if what == "png":
+        shutil.copy(bad, as_toml)
+    else:
+        as_toml.mkdir()
+    one_line_error(capsys, "info", as_toml, match=[str(as_toml)])
+    one_line_error(capsys, "run", as_toml, "--no-report", match=[str(as_toml)])
+
+
+def test_negative_jobs_and_counts_are_refused(tmp_path, capsys):
+    one_line_error(capsys, "run", "smoke", "--jobs", "-2", "-o", tmp_path / "r", match=["--jobs -2"])
+    for n in ("0", "-5"):
+        one_line_error(capsys, "slam", "scene_1", "-e", "odometry", "--max-frames", n, "-o", tmp_path / "s",
+                       match=[f"--max-frames {n}"])
+        one_line_error(capsys, "run", "smoke", "--max-frames", n, "-o", tmp_path / "r", match=[f"--max-frames {n}"])
+    one_line_error(capsys, "slam", "scene_1", "-e", "odometry", "--time-limit", "-1", "-o", tmp_path / "s",
+                   match=["--time-limit -1"])
+    one_line_error(capsys, "run", "smoke", "--seeds", "99", "-o", tmp_path / "r", match=["--seeds 99", "smoke"])
+    assert not (tmp_path / "s" / "runs").exists() and not (tmp_path / "r" / "runs").exists()
+
+
+@pytest.mark.parametrize("key, value", [("time_limit", "-1"), ("max_frames", "0"), ("max_frames", "-5")])
+def test_suite_with_a_negative_limit_or_no_frames(tmp_path, capsys, key, value):
+    p = tmp_path / "s.toml"
+    p.write_text(f'name = "s"\n[[experiment]]\nname = "e"\nscenes = ["scene_1"]\nestimators = ["odometry"]\n{key} = {value}\n')
+    one_line_error(capsys, "run", p, "-o", tmp_path / "r", match=[str(p), f"experiment[0].{key}"])
+
+
+@pytest.mark.parametrize("args, match", [
+    (["-e", "fastslam", "-p", "optimiser=nope"], ["nope"]),
+    (["-e", "fastslam-pso", "-p", "optimiser.bogus=1"], ["bogus"]),
+    (["-e", "fastslam", "--sensor", "no-such-sensor"], ["no-such-sensor"]),
+    (["-e", "fastslam", "--noise", "purple:2"], ["purple"]),
+    (["-e", "fastslam", "-p", "particles=0"], ["particles"]),
+])
+def test_slam_with_a_bad_configuration_writes_nothing(tmp_path, capsys, args, match):
+    out = tmp_path / "o"
+    one_line_error(capsys, "slam", "scene_1", *args, "--max-frames", "3", "-o", out, match=match)
+    assert not out.exists() or not any(out.rglob("record.json"))
+
+
+def test_a_zero_quaternion_in_a_tum_file_is_refused(tmp_path, capsys):
+    ref = tmp_path / "ref.tum"
+    ref.write_text("0 0 0 0 0 0 0 1\n1 1 0 0 0 0 0 1\n2 2 0 0 0 0 0 1\n")
+    bad = tmp_path / "est.tum"
+    bad.write_text("0 0 0 0 0 0 0 1\n1 1 0 0 0 0 0 0\n2 2 0 0 0 0 0 1\n")
+    one_line_error(capsys, "evaluate", ref, bad, match=[f"{bad}:2", "quaternion"])
+    scaled = tmp_path / "scaled.tum"  # a quaternion is a rotation up to its scale, as in evo
+    scaled.write_text("0 0 0 0 0 0 0 2\n1 1 0 0 0 0 0 2\n2 2 0 0 0 0 0 2\n")
+    rc, out, err = run_cli(capsys, "evaluate", ref, scaled, "--json")
+    assert rc == 0 and abs(__import__("json").loads(out)["rpe_rotation"]["max"]) < 1e-9
+
+
+@pytest.mark.parametrize("drop", ["lidar", "angles"])
+def test_a_dataset_file_with_ranges_but_no_lidar_geometry(tmp_path, capsys, drop):
+    from bench.simulate import dataset_for
+
+    good = tmp_path / "good.npz"
+    dataset_for("scene_1", seed=0, sensor="sparse").save(good)
+    with np.load(good, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files if k != drop}
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, **arrays)
+    one_line_error(capsys, "info", bad, match=[str(bad), drop, "missing array"])

@@ -223,3 +223,104 @@ def test_a_half_written_run_is_neither_done_nor_loaded_and_is_cleaned(tiny_suite
     assert not stale.exists() and live.exists()
     df = load_results(out)
     assert len(df) == 3 and df["run_id"].is_unique
+
+
+# ----------------------------------------------------------------------------- retries and plugins
+FLAKY = '''"""Test plugin: fails while FSB_FLAKY_FAIL is set."""
+import os
+from dataclasses import dataclass
+
+from algorithms import ESTIMATORS, Estimator
+
+if "test-flaky" not in ESTIMATORS:
+
+    @ESTIMATORS.register("test-flaky", "fails while FSB_FLAKY_FAIL is set (test plugin)")
+    class Flaky(Estimator):
+        needs = frozenset({"odometry"})
+
+        @dataclass
+        class Config:
+            scale: float = 1.0
+
+        def reset(self, setup, rng):
+            self.pose = setup.initial_pose
+
+        def step(self, frame):
+            if os.environ.get("FSB_FLAKY_FAIL"):
+                raise RuntimeError("flaky on purpose")
+            return self.pose
+'''
+
+FLAKY_SUITE = """name = "flaky"
+seeds = [0]
+[[experiment]]
+name = "e"
+scenes = ["scene_1"]
+estimators = ["odometry", "test-flaky"]
+max_frames = 5
+"""
+
+
+@pytest.fixture
+def flaky(tmp_path):
+    from bench.runner import load_plugin
+
+    plug = tmp_path / "flaky_plugin.py"
+    plug.write_text(FLAKY)
+    load_plugin(str(plug))
+    p = tmp_path / "flaky.toml"
+    p.write_text(FLAKY_SUITE)
+    return load_suite(p), str(plug)
+
+
+def test_retry_failed_reruns_exactly_the_failed_runs(flaky, tmp_path, monkeypatch):
+    suite, plug = flaky
+    out = tmp_path / "res"
+    monkeypatch.setenv("FSB_FLAKY_FAIL", "1")
+    first = run_specs(suite.runs, out, jobs=1, progress=False, plugins=(plug,))
+    assert first["failed"] == 1 and first["ok"] == 1
+    monkeypatch.delenv("FSB_FLAKY_FAIL")
+    again = run_specs(suite.runs, out, jobs=1, progress=False, plugins=(plug,))
+    assert again["skipped_done"] == 2 and again["failed_done"] == 1 and again["ok"] == 0  # the failure is said, not hidden
+    retry = run_specs(suite.runs, out, jobs=1, progress=False, plugins=(plug,), retry_failed=True)
+    assert retry["retried"] == 1 and retry["ok"] == 1 and retry["skipped_done"] == 1  # only the failed run
+    df = load_results(out)
+    assert len(df) == 2 and (df["status"] == "ok").all()
+
+
+def test_retry_failed_from_the_cli_says_how_many_done_runs_failed(flaky, tmp_path, capsys, monkeypatch):
+    suite, plug = flaky
+    out = tmp_path / "res"
+    monkeypatch.setenv("FSB_FLAKY_FAIL", "1")
+    run_cli(capsys, "run", suite.path, "-o", out, "--no-report", "-q", "--plugin", plug)
+    monkeypatch.delenv("FSB_FLAKY_FAIL")
+    rc, _, err = run_cli(capsys, "run", suite.path, "-o", out, "--no-report", "-q", "--plugin", plug)
+    assert rc == 0 and "2 already done (1 of them failed or timed out: --retry-failed" in err
+    rc, _, err = run_cli(capsys, "run", suite.path, "-o", out, "--no-report", "-q", "--plugin", plug, "--retry-failed")
+    assert rc == 0 and "1 ok" in err and "1 retried" in err
+
+
+def test_an_edited_plugin_makes_its_runs_new(flaky, tmp_path):
+    from bench.runner import code_version
+
+    suite, plug = flaky
+    out = tmp_path / "res"
+    run_specs(suite.runs, out, jobs=1, progress=False, plugins=(plug,))
+    before = code_version((plug,))
+    Path(plug).write_text(FLAKY + "\n# edited: the estimator may compute something else now\n")
+    assert code_version((plug,)) != before and code_version() == code_version()
+    again = run_specs(suite.runs, out, jobs=1, progress=False, plugins=(plug,))
+    assert again["skipped_done"] == 0 and again["ok"] == 2
+
+
+def test_duplicate_specs_are_merged_and_counted(tmp_path, capsys):
+    from bench.runner import unique_specs
+
+    p = tmp_path / "dup.toml"
+    p.write_text(FLAKY_SUITE.replace('"odometry", "test-flaky"', '"odometry"') +
+                 '[[experiment]]\nname = "e"\nscenes = ["scene_1"]\nestimators = ["odometry"]\nmax_frames = 5\n')
+    s = load_suite(p)
+    unique, dup = unique_specs(s.runs)
+    assert len(s.runs) == 2 and len(unique) == 1 and dup == 1
+    rc, _, err = run_cli(capsys, "run", p, "-o", tmp_path / "res", "--no-report", "-q")
+    assert rc == 0 and "1 runs (1 duplicate merged)" in err
