@@ -493,18 +493,27 @@ def fig_time_vs_n(doc, df, scenes):
             de = d[d["estimator"] == e]
             if de.empty:
                 continue
-            g = de.groupby("N")["mapping_s"].mean()
+            col = _time_col(de)
+            g = de.groupby("N")[col].mean()
             ax.plot(g.index, g.values, "o-", color=colour(e), label=label(e))
             drawn = True
         ax.set_title(sc, fontsize=9)
         ax.set_xlabel("particles N")
-        ax.set_ylabel("mapping time (s)")
+        ax.set_ylabel("CPU time of the updates (s)" if _time_col(d) == "cpu_s" else "mapping time, wall (s)")
         ax.grid(alpha=0.3)
     if not drawn:
         plt.close(fig)
         return
     axes[0][0].legend(fontsize=7)
-    doc.fig(fig, "fig_time_vs_n", "Mapping time as N grows (mean over seeds, this machine)")
+    doc.fig(fig, "fig_time_vs_n", "Mapping time as N grows (mean over seeds, this machine; process CPU time of the "
+                                  "updates where the runs recorded it, which a busy machine does not inflate as it does wall time)")
+
+
+def _time_col(df) -> str:
+    """CPU time where every run recorded it (it does not grow when other work shares the machine), else wall time."""
+    if "cpu_s" in df and len(df) and pd.to_numeric(df["cpu_s"], errors="coerce").notna().all():
+        return "cpu_s"
+    return "mapping_s"
 
 
 # ----------------------------------------------------------------------------- tables
@@ -526,29 +535,36 @@ def accuracy_table(df) -> pd.DataFrame:
 
 
 def table1(df) -> pd.DataFrame | None:
+    """The paper's Table 1: mapping time per scene and variant, and its ratio to plain FastSLAM. The
+    time is the process CPU time of the updates where the runs recorded it (else wall time); the
+    ratio is taken per seed (runs paired by seed) and given with its spread over seeds."""
     ok = df[(df["status"] == "ok") & df["estimator"].isin(FASTSLAM_VARIANTS) & ~df["dataset"].isin(_real_logs(df))]
     if "experiment" in ok and "main" in set(ok["experiment"]):
         ok = ok[ok["experiment"] == "main"]
     if ok.empty:
         return None
+    col = _time_col(ok)
+    what = "CPU time (s)" if col == "cpu_s" else "mapping time, wall (s)"
     rows = []
     for sc in sorted(ok["dataset"].unique()):
-        base = ok[(ok["dataset"] == sc) & (ok["estimator"] == "fastslam")]["mapping_s"].mean()
+        base = ok[(ok["dataset"] == sc) & (ok["estimator"] == "fastslam")].set_index("seed")[col]
         for e in FASTSLAM_VARIANTS:
             g = ok[(ok["dataset"] == sc) & (ok["estimator"] == e)]
             if g.empty:
                 continue
-            m = g["mapping_s"].mean()
             paper = PAPER_TABLE1.get(sc, {}).get(e)
             pbase = PAPER_TABLE1.get(sc, {}).get("fastslam")
-            rows.append({
-                "scene": sc, "estimator": label(e), "N": _n(g.iloc[0]),
-                "mapping time (s)": fmt_ci(g["mapping_s"], 2),
-                "ratio to FastSLAM": f"{m / base:.2f}" if base and np.isfinite(base) else "-",
-                "paper (s)": f"{paper:.2f}" if paper else "-",
-                "paper ratio": f"{paper / pbase:.2f}" if paper and pbase else "-",
-                "step median (ms)": f"{g['step_median_ms'].mean():.2f}",
-            })
+            t = g.set_index("seed")[col]
+            j = t.index.intersection(base.index)
+            ratios = (pd.to_numeric(t.loc[j]) / pd.to_numeric(base.loc[j])).to_numpy(float) if len(j) else np.array([])
+            row = {"scene": sc, "estimator": label(e), "N": _n(g.iloc[0]), what: fmt_ci(g[col], 2),
+                   "ratio to FastSLAM, per seed": fmt_ci(ratios, 2) if len(ratios) else "-"}
+            if col == "cpu_s":
+                row["wall time (s)"] = fmt_ci(g["mapping_s"], 2)
+            row.update({"paper (s)": f"{paper:.2f}" if paper else "-",
+                        "paper ratio": f"{paper / pbase:.2f}" if paper and pbase else "-",
+                        "step median (ms)": f"{g['step_median_ms'].mean():.2f}"})
+            rows.append(row)
     return pd.DataFrame(rows)
 
 
@@ -557,7 +573,9 @@ def comparisons(df) -> pd.DataFrame:
     rows = []
     pairs_ = [("fastslam-pso", "fastslam"), ("fastslam-de", "fastslam"), ("fastslam-pso", "fastslam-de")]
     scopes = [("all scenes, seeds and N", None)] + [(sc, sc) for sc in sorted(ok["dataset"].unique())]
-    for metric, mname in (("ate_rmse", "ATE RMSE"), ("rel_trans_mean", "mean relation error"), ("mapping_s", "mapping time")):
+    tcol = _time_col(ok[ok["estimator"].isin(FASTSLAM_VARIANTS)])
+    for metric, mname in (("ate_rmse", "ATE RMSE"), ("rel_trans_mean", "mean relation error"),
+                          (tcol, "CPU time" if tcol == "cpu_s" else "mapping time")):
         if metric not in ok:
             continue
         for a, b in pairs_:
@@ -600,8 +618,9 @@ def claims(df) -> pd.DataFrame:
     add("FastSLAM-PSO is more accurate than FastSLAM", x, y, True, acc_name)
     x, y = paired(ok, acc, "fastslam-pso", "fastslam-de")
     add("FastSLAM-PSO is more accurate than FastSLAM-DE", x, y, True, acc_name)
-    x, y = paired(ok, "mapping_s", "fastslam-pso", "fastslam-de")
-    add("FastSLAM-PSO is faster than FastSLAM-DE", x, y, True, "mapping time (s)")
+    tcol = _time_col(ok[ok["estimator"].isin(FASTSLAM_VARIANTS)])
+    x, y = paired(ok, tcol, "fastslam-pso", "fastslam-de")
+    add("FastSLAM-PSO is faster than FastSLAM-DE", x, y, True, "CPU time (s)" if tcol == "cpu_s" else "mapping time (s)")
     if "ess_frac_mean" in ok:
         x, y = paired(ok, "ess_frac_mean", "fastslam-pso", "fastslam")
         add("PSO mitigates particle degeneration (higher N_eff / N than FastSLAM)", x, y, False, "mean N_eff / N")
@@ -890,8 +909,10 @@ def render_report(results, out=None, title=None, suite_description: str = "") ->
     t1 = table1(df)
     if t1 is not None and not t1.empty:
         doc.h(2, "Table 1: mapping time")
-        doc.p("Mapping time is the sum of the estimator's per-frame update times of a run on this machine. The paper's "
-              "absolute times come from another machine and implementation; the ratios to plain FastSLAM are what compare.")
+        doc.p("Mapping time is the process CPU time of the estimator's updates over a run on this machine (numba's "
+              "threads included; wall time beside it), so other work on the machine does not inflate it; the ratio to plain "
+              "FastSLAM is taken per seed and given with its 95 % interval over seeds. The paper's absolute times come from "
+              "another machine and implementation; the ratios are what compare.")
         doc.table(t1)
 
     doc.h(2, "Accuracy (mean and 95 % CI over seeds)")

@@ -82,8 +82,14 @@ def test_numbers_in_the_tables_equal_the_results(rendered):
         assert m == pytest.approx(g["ate_rmse"].mean())
         assert f"{g['ate_rmse'].mean():.3f}" in cell
         assert cell in md, (run, cell)
-    t1 = ok[ok["estimator"] == "fastslam-pso"]["mapping_s"].mean() / ok[ok["estimator"] == "fastslam"]["mapping_s"].mean()
-    assert f"| {t1:.2f} " in md or f"{t1:.2f}" in md
+    # Table 1: CPU time, and the PSO / FastSLAM ratio taken per seed with its interval over seeds
+    table1 = md.split("## Table 1", 1)[1].split("\n## ", 1)[0]
+    row = next(line for line in table1.splitlines() if line.startswith("| scene_1") and "| FastSLAM-PSO " in line)
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    pso = ok[ok["estimator"] == "fastslam-pso"].set_index("seed")["cpu_s"]
+    base = ok[ok["estimator"] == "fastslam"].set_index("seed")["cpu_s"]
+    assert cells[3] == fmt_ci(pso, 2)
+    assert cells[4] == fmt_ci((pso / base.loc[pso.index]).to_numpy(), 2)
 
 
 def test_failed_runs_are_marked_not_dropped(rendered):
