@@ -6,6 +6,14 @@
     for frame in frames:
         pose = est.step(frame)
 """
+import os as _os
+
+# numba's OpenMP threads wait for work passively. With OpenMP's default (active: spinning) a
+# parallel region on a machine whose other cores are busy waits for a descheduled thread: one busy
+# process beside a 2-thread scene_1 run made a step 6.5 ms median, 56 ms at worst (passive: 4.5 ms,
+# 7.4 ms). Passive costs about 0.5 ms a step on a quiet machine (3.0 against 2.6 ms); set
+# OMP_WAIT_POLICY=ACTIVE yourself for timings on a dedicated machine. Set before numba loads OpenMP.
+_os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 from . import optimisers  # noqa: F401  (registers none, pso, de)
 from . import grid_fastslam  # noqa: F401  (registers fastslam, fastslam-pso, fastslam-de)
 from . import landmark_fastslam  # noqa: F401  (registers fastslam-landmarks[-pso|-de])

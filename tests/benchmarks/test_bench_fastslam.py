@@ -63,3 +63,27 @@ def test_real_log_cost_per_processed_scan(benchmark, shared_data, name, log):
 
     benchmark.group = f"real log {log}, N=30, per processed scan"
     benchmark.pedantic(processed_scan, rounds=40, iterations=1, warmup_rounds=2)
+
+
+@pytest.mark.parametrize("busy", [0, 1], ids=["quiet", "one-busy-process"])
+@pytest.mark.parametrize("threads", [1, 2])
+def test_step_cost_on_a_quiet_and_a_busy_machine(benchmark, threads, busy):
+    """One scene_1 update (30 particles) with 1 or 2 numba threads, alone or beside a process that
+    keeps one core busy: with OMP_WAIT_POLICY=PASSIVE (set by the package) two threads must not
+    fall far behind one thread when a core is taken."""
+    import subprocess
+    import sys
+
+    import numba
+
+    before = numba.get_num_threads()
+    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(busy)]
+    try:
+        step = _stepper("fastslam", "scene_1", None, 30)
+        benchmark.group = f"scene_1 N=30, {'one busy process beside' if busy else 'quiet machine'}"
+        benchmark.pedantic(step, rounds=60, iterations=1, warmup_rounds=3)
+    finally:
+        for p in procs:
+            p.kill()
+        numba.set_num_threads(before)
