@@ -193,6 +193,9 @@ def _expand(path, where, suite_name, e, top_seeds, top_limit):
                 p = Path(ref)
                 if not p.is_absolute():
                     p = (path.parent / p).resolve() if (path.parent / p).exists() else (PROJECT_ROOT / p).resolve()
+                if not p.is_file():
+                    raise ConfigError(located(path, f"{where}.{key}", f"{ref!r}: {'is a folder' if p.is_dir() else 'no such file'}"
+                                              f" ({p})"))
                 ref = str(p)
             sources.append((kind, ref))
     if not sources:

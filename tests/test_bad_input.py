@@ -210,3 +210,11 @@ def test_a_dataset_file_with_ranges_but_no_lidar_geometry(tmp_path, capsys, drop
     bad = tmp_path / "bad.npz"
     np.savez(bad, **arrays)
     one_line_error(capsys, "info", bad, match=[str(bad), drop, "missing array"])
+
+
+def test_a_suite_naming_a_missing_log_or_a_folder(tmp_path, capsys):
+    (tmp_path / "a_folder").mkdir()
+    for ref in ("no_such.log.gz", "a_folder"):
+        p = tmp_path / "s.toml"
+        p.write_text(f'name = "s"\n[[experiment]]\nname = "e"\nlogs = ["{ref}"]\nestimators = ["odometry"]\n')
+        one_line_error(capsys, "run", p, "-o", tmp_path / "r", match=[str(p), "experiment[0].logs", ref])
