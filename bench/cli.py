@@ -59,7 +59,7 @@ def cmd_simulate(args):
 def cmd_info(args):
     from .sources import open_dataset
 
-    ds = open_dataset(args.dataset, seed=args.seed, sensor=args.sensor, noise=args.noise)
+    ds = open_dataset(args.dataset, seed=args.seed, sensor=args.sensor, noise=args.noise, **_bag_kwargs(args))
     s = ds.summary()
     if args.json:
         print(json.dumps(s, indent=2, default=str))
@@ -80,8 +80,19 @@ def cmd_export(args):
     from .sources import open_dataset
 
     out = Path(args.output)
+    if args.format == "rosbag2":
+        from .rosbag import write_rosbag2
+
+        check_writable(out.parent if str(out.parent) else Path("."), "output folder")
+        if out.exists():
+            raise BenchError(f"{out}: exists already: a ROS 2 bag is written into a new folder")
+        ds = open_dataset(args.dataset, seed=args.seed, sensor=args.sensor, noise=args.noise, **_bag_kwargs(args))
+        write_rosbag2(ds, out, storage=args.storage)
+        print(f"wrote {out}: ROS 2 bag ({args.storage}), {len(ds)} scans on /scan, /odom, /tf, /tf_static, /clock"
+              + (", /ground_truth" if ds.has_ground_truth else ""))
+        return
     check_writable(out, "export folder")
-    ds = open_dataset(args.dataset, seed=args.seed, sensor=args.sensor, noise=args.noise)
+    ds = open_dataset(args.dataset, seed=args.seed, sensor=args.sensor, noise=args.noise, **_bag_kwargs(args))
     written = [write_carmen(ds, out / f"{ds.name}.log")]
     if ds.has_ground_truth:
         written.append(write_tum(out / f"{ds.name}.gt.tum", ds.t, ds.gt))
@@ -92,11 +103,22 @@ def cmd_export(args):
         print(f"wrote {w}")
 
 
+def bag_opts(sp):
+    sp.add_argument("--scan-topic", help="ROS bags: the sensor_msgs/LaserScan topic (default: the only one)")
+    sp.add_argument("--odom-topic", help="ROS bags: the nav_msgs/Odometry topic (default: the only one; none: /tf)")
+    sp.add_argument("--gt", help="ROS bags: ground truth as a TUM trajectory, associated to the scans by timestamp")
+
+
+def _bag_kwargs(args) -> dict:
+    return {k: getattr(args, k) for k in ("scan_topic", "odom_topic", "gt") if getattr(args, k, None)}
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fastslam-bench", description="Benchmark harness for 2D LiDAR SLAM (FastSLAM, FastSLAM-PSO, FastSLAM-DE and baselines).")
     sub = p.add_subparsers(dest="command", required=True)
 
     def data_opts(sp):
+        bag_opts(sp)
         sp.add_argument("--seed", type=int, default=0, help="simulation seed (default 0)")
         sp.add_argument("--sensor", default=None, help="sensor profile (default: the scene's; see 'fastslam-bench sensors')")
         sp.add_argument("--noise", default=None, help="noise model NAME[:LEVEL]: none, gaussian, student-t, outliers, dropouts (default gaussian:1)")
@@ -127,6 +149,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("dataset")
     data_opts(sp)
     sp.add_argument("-o", "--output", default="export", help="output folder")
+    sp.add_argument("--format", choices=["carmen", "rosbag2"], default="carmen",
+                    help="carmen: CARMEN log + TUM + PGM/YAML map (default); rosbag2: a ROS 2 bag folder")
+    sp.add_argument("--storage", choices=["sqlite3", "mcap"], default="sqlite3", help="ROS 2 bag storage (default sqlite3)")
     sp.set_defaults(func=cmd_export)
 
     sp = sub.add_parser("plot-scenes", help="render the scenes side by side (the paper's Figure 1)")

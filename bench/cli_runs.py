@@ -106,9 +106,19 @@ def _spec_for(args):
 
     check_dataset_ref(ref)
     p = Path(ref)
-    kind = "file" if p.suffix == ".npz" else ("log" if is_log(p) else "scene")
+    from .rosbag import is_bag
+
+    kind = "file" if p.suffix == ".npz" else ("log" if is_log(p) or is_bag(p) else "scene")
+    from .cli import _bag_kwargs
+
+    opts = _bag_kwargs(args)
+    if opts and kind != "log":
+        raise ConfigError(f"{ref}: --scan-topic, --odom-topic and --gt apply to ROS bags")
+    if "gt" in opts:
+        opts["gt"] = str(Path(opts["gt"]).resolve())
     ds = DataSpec(kind=kind, ref=str(p.resolve()) if kind != "scene" else ref, sensor=args.sensor, noise=args.noise,
-                  odom_noise=args.odom_noise, max_frames=args.max_frames, resolution=args.resolution)
+                  odom_noise=args.odom_noise, max_frames=args.max_frames, resolution=args.resolution,
+                  options=tuple(sorted(opts.items())))
     from algorithms import ESTIMATORS
 
     from .suites import normalise_params
@@ -306,7 +316,10 @@ def add_parsers(sub):
     sp.add_argument("--noise")
     sp.add_argument("--odom-noise", type=float, default=1.0)
     sp.add_argument("--max-frames", type=int)
-    sp.add_argument("--resolution", type=float, default=0.05, help="map resolution for CARMEN logs (m)")
+    sp.add_argument("--resolution", type=float, default=0.05, help="map resolution for CARMEN logs and ROS bags (m)")
+    from .cli import bag_opts
+
+    bag_opts(sp)
     sp.add_argument("--time-limit", type=float, help="seconds")
     sp.add_argument("--plugin", action="append", help="a .py file or module that registers estimators/optimisers")
     sp.add_argument("-o", "--output", help="results folder (default results/slam/...)")

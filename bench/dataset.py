@@ -209,9 +209,11 @@ class Dataset:
             "relations": int(len(self.relations)) if self.relations is not None else 0,
             "map": f"{self.map_spec.shape[1]} x {self.map_spec.shape[0]} cells at {self.map_spec.resolution:g} m",
         }
-        for k in ("scene", "sensor", "noise", "seed"):
+        for k in ("scene", "sensor", "noise", "seed", "scan_topic", "odometry", "pose_frame"):
             if k in self.meta:
                 d[k] = self.meta[k]
+        for k, v in (self.meta.get("range_counts") or {}).items():  # ROS bags: REP 117 readings, kept and counted
+            d[f"ranges_{k}"] = v
         return d
 
     # ------------------------------------------------------------------ I/O

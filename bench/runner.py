@@ -28,7 +28,7 @@ from . import PROJECT_ROOT
 from .errors import BenchError, ConfigError
 
 _CODE_FILES = ("algorithms", "bench/simulate.py", "bench/scene.py", "bench/sensors.py", "bench/dataset.py",
-               "bench/carmen.py", "bench/metrics.py", "bench/runner.py", "bench/sources.py", "scenes")
+               "bench/carmen.py", "bench/rosbag.py", "bench/metrics.py", "bench/runner.py", "bench/sources.py", "scenes")
 
 
 @functools.lru_cache(maxsize=1)
@@ -104,7 +104,7 @@ def open_run_dataset(spec):
 
     d = spec.data
     return open_dataset(d.ref, seed=spec.seed, sensor=d.sensor, noise=d.noise, odom_noise=d.odom_noise,
-                        resolution=d.resolution, max_frames=d.max_frames)
+                        resolution=d.resolution, max_frames=d.max_frames, **dict(d.options))
 
 
 def execute(spec, threads: int | None = None, plugins: tuple = ()) -> dict:

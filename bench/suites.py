@@ -23,7 +23,7 @@ from .sensors import NoiseModel
 
 TOP_KEYS = {"name", "description", "seeds", "time_limit", "defaults", "experiment"}
 EXP_KEYS = {"name", "scenes", "logs", "datasets", "estimators", "params", "seeds", "sensor", "noise", "odom_noise",
-            "max_frames", "time_limit", "resolution", "description"}
+            "max_frames", "time_limit", "resolution", "description", "scan_topic", "odom_topic", "gt"}
 DEFAULT_KEYS = EXP_KEYS - {"name", "scenes", "logs", "datasets", "estimators", "description"}
 
 
@@ -40,6 +40,7 @@ class DataSpec:
     odom_noise: float = 1.0
     max_frames: int | None = None
     resolution: float = 0.05  # logs only
+    options: tuple = ()  # ROS bags: sorted (key, value) pairs of scan_topic, odom_topic, gt
 
     @property
     def label(self) -> str:
@@ -193,7 +194,9 @@ def _expand(path, where, suite_name, e, top_seeds, top_limit):
                 p = Path(ref)
                 if not p.is_absolute():
                     p = (path.parent / p).resolve() if (path.parent / p).exists() else (PROJECT_ROOT / p).resolve()
-                if not p.is_file():
+                from .rosbag import is_bag
+
+                if not p.is_file() and not (p.is_dir() and is_bag(p)):
                     raise ConfigError(located(path, f"{where}.{key}", f"{ref!r}: {'is a folder' if p.is_dir() else 'no such file'}"
                                               f" ({p})"))
                 ref = str(p)
@@ -233,6 +236,15 @@ def _expand(path, where, suite_name, e, top_seeds, top_limit):
         raise ConfigError(located(path, f"{where}.time_limit", f"expected seconds >= 0 (0: no limit), got {limit!r}"))
     limit = float(limit)
     res = float(e.get("resolution", 0.05))
+    bag_opts = {}
+    for k in ("scan_topic", "odom_topic", "gt"):
+        if k in e:
+            if not isinstance(e[k], str):
+                raise ConfigError(located(path, f"{where}.{k}", f"expected a string, got {e[k]!r}"))
+            v = e[k]
+            if k == "gt" and not Path(v).is_absolute():
+                v = str((path.parent / v).resolve())
+            bag_opts[k] = v
     used = set()
     specs = []
     for est_text in ests:
@@ -258,7 +270,8 @@ def _expand(path, where, suite_name, e, top_seeds, top_limit):
             for (kind, ref), nz, seed in itertools.product(sources, noises, seeds):
                 ds = DataSpec(kind=kind, ref=ref, sensor=sensor if kind == "scene" else None,
                               noise=nz if kind == "scene" else None, odom_noise=float(odom),
-                              max_frames=int(maxf) if maxf else None, resolution=res)
+                              max_frames=int(maxf) if maxf else None, resolution=res,
+                              options=tuple(sorted(bag_opts.items())) if kind == "log" else ())
                 specs.append(RunSpec(suite=suite_name, experiment=ename, estimator=name,
                                      params=tuple(sorted((k, _freeze(v)) for k, v in params.items())),
                                      data=ds, seed=int(seed), time_limit=limit))

@@ -1,0 +1,359 @@
+"""ROS bags as datasets, and datasets as ROS 2 bags, through the ``rosbags`` package (pure Python,
+no ROS install): ROS 1 ``.bag`` files and ROS 2 bags (sqlite3 ``.db3`` or MCAP; the bag folder or
+its storage file).
+
+Reading (one streamed pass over the topics used, in time order):
+
+- topics by message type: the one ``sensor_msgs/LaserScan`` topic and the one ``nav_msgs/Odometry``
+  topic, or the ones named; with no odometry topic, odometry is the ``/tf`` chain from the odometry
+  frame to the base frame;
+- one frame per scan, at the scan's header stamp. Odometry is taken at that stamp, interpolated
+  linearly (heading on the shorter arc) between the two odometry messages around it; before the
+  first or after the last message it is the nearest one. (A CARMEN logger instead writes the last
+  odometry message received before the scan, ``odom_at="latest"``: on ACES the two differ by up to
+  0.37 m, where the robot moves between an odometry message and the scan);
+- the laser's mounting comes from ``/tf_static`` (base frame -> the scan's frame). Its rotation
+  turns the beam angles into the base frame. A mounting with a translation makes the poses those of
+  the laser: odometry, relations and ground truth are then expressed in the laser frame (recorded in
+  the dataset's meta as ``pose_frame``);
+- ranges follow REP 117: ``+inf`` or above ``range_max`` is no return, ``-inf`` or below
+  ``range_min`` is too close, NaN is an invalid reading. None rejects the bag: each is counted
+  (``info`` reports them) and stored so that the estimators skip it (no return at the maximum
+  range; too close and invalid as 0, below the minimum range);
+- ground truth: a Kuemmerle relations file (``<bag stem>.relations`` beside the bag by default, as
+  for CARMEN logs) or a TUM trajectory associated to the scans by timestamp as evo does (nearest
+  pose within ``max_diff`` seconds).
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from algorithms.types import LidarSpec, MapSpec
+
+from .dataset import Dataset
+from .errors import DatasetError, located
+
+SCAN_TYPE = "sensor_msgs/msg/LaserScan"
+ODOM_TYPE = "nav_msgs/msg/Odometry"
+TF_TYPE = "tf2_msgs/msg/TFMessage"
+BAG_SUFFIXES = (".bag", ".db3", ".mcap")
+GT_TOPIC = "/ground_truth"  # ground truth poses (nav_msgs/Odometry), as write_rosbag2 writes them
+
+
+def is_bag(path) -> bool:
+    """A ROS 1 bag, a ROS 2 storage file, or a ROS 2 bag folder (with ``metadata.yaml``)."""
+    p = Path(path)
+    return p.suffix in BAG_SUFFIXES or (p.is_dir() and (p / "metadata.yaml").exists())
+
+
+def _bag_root(p: Path) -> Path:
+    if p.suffix in (".db3", ".mcap"):
+        return p.parent  # a ROS 2 storage file: the bag is its folder
+    return p
+
+
+def _yaw(q) -> float:
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def _stamp(msg) -> float:
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def _pick(path, conns, msgtype, name, what, option):
+    if name is not None:
+        hit = [c for c in conns if c.topic == name]
+        if not hit:
+            have = sorted({c.topic for c in conns})
+            raise DatasetError(located(path, option, f"no topic {name!r} in the bag (topics: {', '.join(have)})"))
+        if hit[0].msgtype != msgtype:
+            raise DatasetError(located(path, option, f"topic {name!r} is {hit[0].msgtype}, expected {msgtype}"))
+        return hit
+    hit = [c for c in conns if c.msgtype == msgtype]
+    topics = sorted({c.topic for c in hit})
+    if len(topics) > 1:
+        raise DatasetError(located(path, option, f"{len(topics)} {what} topics ({', '.join(topics)}): choose one with {option}"))
+    return hit
+
+
+def _interp_pose(ts, poses, t):
+    """Poses (N, 3) at stamps ``ts`` interpolated at times ``t`` (heading unwrapped first)."""
+    order = np.argsort(ts, kind="stable")
+    ts, poses = ts[order], poses[order]
+    th = np.unwrap(poses[:, 2])
+    x = np.interp(t, ts, poses[:, 0])
+    y = np.interp(t, ts, poses[:, 1])
+    a = np.interp(t, ts, th)
+    return np.column_stack([x, y, (a + math.pi) % (2 * math.pi) - math.pi])
+
+
+def _compose(a, b):
+    """SE(2) a * b for rows of poses (N, 3) and one pose b (3,)."""
+    c, s = np.cos(a[:, 2]), np.sin(a[:, 2])
+    return np.column_stack([a[:, 0] + c * b[0] - s * b[1], a[:, 1] + s * b[0] + c * b[1],
+                            (a[:, 2] + b[2] + math.pi) % (2 * math.pi) - math.pi])
+
+
+def read_rosbag(path, scan_topic: str | None = None, odom_topic: str | None = None, relations="auto", gt=None,
+                resolution: float = 0.05, map_margin: float = 20.0, max_diff: float = 0.01, name: str | None = None,
+                odom_at: str = "interpolate") -> Dataset:
+    """Read a ROS 1 or ROS 2 bag into a Dataset (see the module doc). ``odom_at``: ``"interpolate"``
+    (the odometry at each scan's stamp) or ``"latest"`` (the last odometry message received before
+    the scan, what a CARMEN logger writes into its laser lines)."""
+    try:
+        from rosbags.highlevel import AnyReader
+        from rosbags.interfaces import ConnectionExtRosbag2  # noqa: F401  (present in every supported version)
+    except ImportError:  # pragma: no cover - rosbags is a dependency
+        raise DatasetError(located(path, None, "reading ROS bags needs the 'rosbags' package (pip install rosbags)")) from None
+    from rosbags.highlevel.anyreader import AnyReaderError
+
+    path = Path(path)
+    if not path.exists():
+        raise DatasetError(located(path, None, "bag not found"))
+    root = _bag_root(path)
+    try:
+        reader = AnyReader([root])
+        reader.open()
+    except (AnyReaderError, OSError, ValueError, KeyError) as e:
+        raise DatasetError(located(path, None, f"cannot read the bag ({type(e).__name__}: {e})")) from None
+    try:
+        conns = list(reader.connections)
+        scan_c = _pick(path, conns, SCAN_TYPE, scan_topic, "laser scan", "--scan-topic")
+        if not scan_c:
+            raise DatasetError(located(path, None, f"no {SCAN_TYPE} topic in the bag"))
+        gt_c = [c for c in conns if c.topic == GT_TOPIC and c.msgtype == ODOM_TYPE] if gt is None else []
+        odom_c = _pick(path, [c for c in conns if c.topic != GT_TOPIC], ODOM_TYPE, odom_topic, "odometry", "--odom-topic")
+        tf_c = [c for c in conns if c.msgtype == TF_TYPE]
+        use = scan_c + odom_c + tf_c + gt_c
+        stamps, scans, odo_t, odo_p, gt_t, gt_p = [], [], [], [], [], []
+        held = []  # the last odometry message received before each scan (the CARMEN logger's rule)
+        tf_dyn: list[tuple] = []  # (stamp, parent, child, x, y, yaw)
+        tf_static: dict = {}
+        geom = None
+        frame = None
+        counts = {"no_return": 0, "too_close": 0, "invalid": 0}
+        for conn, _t, raw in reader.messages(connections=use):
+            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.msgtype == SCAN_TYPE:
+                g = (len(msg.ranges), round(float(msg.angle_min), 9), round(float(msg.angle_increment), 12),
+                     float(msg.range_min), float(msg.range_max))
+                if geom is None:
+                    geom, frame = g, msg.header.frame_id
+                elif g[:3] != geom[:3]:
+                    raise DatasetError(located(path, conn.topic, f"scan geometry changes at scan {len(scans)} "
+                                                                 f"({g[0]} beams from {g[1]} rad after {geom[0]} from {geom[1]})"))
+                r = np.asarray(msg.ranges, dtype=float)
+                rmin, rmax = g[3], g[4]
+                nan = np.isnan(r)
+                far = ~nan & (r > rmax)  # +inf included
+                near = ~nan & (r < rmin)  # -inf included
+                counts["no_return"] += int(far.sum())
+                counts["too_close"] += int(near.sum())
+                counts["invalid"] += int(nan.sum())
+                r = np.where(far, rmax, r)
+                r = np.where(near | nan, 0.0, r)
+                scans.append(r)
+                stamps.append(_stamp(msg))
+                held.append(odo_p[-1] if odo_p else None)
+            elif conn.topic == GT_TOPIC and gt_c:
+                q = msg.pose.pose.orientation
+                gt_t.append(_stamp(msg))
+                gt_p.append((msg.pose.pose.position.x, msg.pose.pose.position.y, _yaw(q)))
+            elif conn.msgtype == ODOM_TYPE:
+                q = msg.pose.pose.orientation
+                odo_t.append(_stamp(msg))
+                odo_p.append((msg.pose.pose.position.x, msg.pose.pose.position.y, _yaw(q)))
+            else:
+                static = conn.topic.endswith("tf_static")
+                for tr in msg.transforms:
+                    v = tr.transform
+                    item = (tr.header.frame_id.lstrip("/"), tr.child_frame_id.lstrip("/"), v.translation.x, v.translation.y,
+                            _yaw(v.rotation))
+                    if static:
+                        tf_static[(item[0], item[1])] = item[2:]
+                    else:
+                        tf_dyn.append((tr.header.stamp.sec + tr.header.stamp.nanosec * 1e-9,) + item)
+    finally:
+        reader.close()
+    if not scans:
+        raise DatasetError(located(path, None, "the bag holds no laser scans"))
+    t = np.array(stamps, float)
+    ranges = np.array(scans, float)
+    n, amin, ainc, rmin, rmax = geom
+    angles = amin + np.arange(n) * ainc
+    frame = (frame or "").lstrip("/")
+    # odometry: the odometry topic, or the /tf chain odom -> base
+    if odo_t:
+        base = None
+        ot, op = np.array(odo_t, float), np.array(odo_p, float)
+        odom_source = odom_c[0].topic
+    else:
+        chain = [x for x in tf_dyn if x[1] in ("odom", "odom_combined")]
+        if not chain:
+            raise DatasetError(located(path, None, "no odometry: no nav_msgs/Odometry topic and no odom -> base transform on /tf"))
+        base = chain[0][2]
+        chain = [x for x in chain if x[2] == base]
+        ot = np.array([x[0] for x in chain], float)
+        op = np.array([x[3:6] for x in chain], float)
+        odom_source = f"/tf ({chain[0][1]} -> {base})"
+    if odom_at == "latest" and odo_t:
+        first = next((h for h in held if h is not None), op[0])
+        odom = np.array([h if h is not None else first for h in held], float)
+    elif odom_at in ("interpolate", "latest"):
+        odom = _interp_pose(ot, op, t)
+    else:
+        raise DatasetError(f"odom_at {odom_at!r}: choose interpolate or latest")
+    # the laser's mounting on the base (tf_static base -> laser frame)
+    mount = next((v for (par, child), v in tf_static.items() if child == frame), None)
+    pose_frame = "base"
+    if mount is not None:
+        mx, my, myaw = mount
+        if abs(mx) > 1e-6 or abs(my) > 1e-6:
+            pose_frame = "laser"
+            odom = _compose(odom, np.array([mx, my, myaw]))
+        else:
+            angles = angles + myaw
+    lidar = LidarSpec(angles=angles, max_range=float(rmax), min_range=float(rmin), range_sigma=0.01)
+    lo = odom[:, :2].min(axis=0) - map_margin
+    hi = odom[:, :2].max(axis=0) + map_margin
+    shape = (int(math.ceil((hi[1] - lo[1]) / resolution)), int(math.ceil((hi[0] - lo[0]) / resolution)))
+    spec = MapSpec(resolution, (float(lo[0]), float(lo[1])), shape)
+    from .carmen import read_relations, relations_to_frames
+
+    rel, rel_path = None, None
+    if relations == "auto":
+        cand = root.parent / (root.name.split(".")[0] + ".relations")
+        rel_path = cand if cand.exists() else None
+    elif relations is not None:
+        rel_path = Path(relations)
+    if rel_path is not None:
+        rel = relations_to_frames(read_relations(rel_path), t, rel_path)
+        if pose_frame == "laser":  # relative poses of the laser: T^-1 * rel * T
+            rel = _relations_in(rel, np.array(mount))
+    gt_arr = np.full_like(odom, np.nan)
+    if gt is not None:
+        gt_arr = _gt_from_tum(Path(gt), t, max_diff)
+    elif gt_t:
+        gt_arr = _nearest_poses(np.array(gt_t), np.array(gt_p), t, max_diff, f"{path}: {GT_TOPIC}")
+    if np.isfinite(gt_arr).all():
+        if pose_frame == "laser":
+            gt_arr = _compose(gt_arr, np.array(mount))
+    meta = {"source": "rosbag", "bag": str(path), "scan_topic": scan_c[0].topic, "odometry": odom_source,
+            "laser_frame": frame, "pose_frame": pose_frame, "relations_file": str(rel_path) if rel_path else None,
+            "ground_truth_file": str(gt) if gt is not None else None, "range_counts": counts}
+    return Dataset(name=name or root.name.split(".")[0], t=t, odom=odom, gt=gt_arr, map_spec=spec, ranges=ranges,
+                   lidar=lidar, relations=rel, meta=meta, source=str(path))
+
+
+def _relations_in(rel, m):
+    """Relations (i, j, dx, dy, dyaw) between base poses, as relations between laser poses T^-1 * r * T."""
+    out = rel.copy()
+    c, s = math.cos(m[2]), math.sin(m[2])
+    inv = np.array([-(c * m[0] + s * m[1]), s * m[0] - c * m[1], -m[2]])
+    r = _compose(rel[:, 2:5], m)  # r * T
+    ci, si = math.cos(inv[2]), math.sin(inv[2])  # T^-1 * (r * T)
+    out[:, 2] = inv[0] + ci * r[:, 0] - si * r[:, 1]
+    out[:, 3] = inv[1] + si * r[:, 0] + ci * r[:, 1]
+    out[:, 4] = (inv[2] + r[:, 2] + math.pi) % (2 * math.pi) - math.pi
+    return out
+
+
+def _gt_from_tum(path: Path, t: np.ndarray, max_diff: float) -> np.ndarray:
+    from .formats import read_tum
+
+    tg, pg = read_tum(path)
+    return _nearest_poses(tg, pg, t, max_diff, path)
+
+
+def _nearest_poses(tg, pg, t, max_diff, where) -> np.ndarray:
+    """The pose nearest in time to each scan stamp (evo's association), within ``max_diff`` seconds."""
+    order = np.argsort(tg, kind="stable")
+    tg, pg = tg[order], pg[order]
+    pos = np.clip(np.searchsorted(tg, t), 1, len(tg) - 1) if len(tg) > 1 else np.zeros(len(t), int)
+    left = np.maximum(pos - 1, 0)
+    pick = np.where(np.abs(t - tg[left]) <= np.abs(tg[pos] - t), left, pos)
+    off = np.abs(tg[pick] - t)
+    bad = off > max_diff
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise DatasetError(located(where, None, f"{int(bad.sum())} of {len(t)} scans have no pose within {max_diff:g} s "
+                                               f"(the first at t = {t[k]:.6f}, nearest pose {off[k]:.3g} s away)"))
+    return pg[pick]
+
+
+# ----------------------------------------------------------------------------- writing
+def write_rosbag2(ds: Dataset, out, storage: str = "sqlite3") -> Path:
+    """Write a dataset as a ROS 2 bag folder: ``/scan``, ``/odom`` and ``/tf`` (odom -> base_link)
+    per frame, ``/tf_static`` (base_link -> laser, identity), the ground truth as
+    ``/ground_truth`` (``nav_msgs/Odometry``, map -> base_link) where there is one, and ``/clock``."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    if not ds.has_scans:
+        raise DatasetError(f"{ds.name}: a ROS bag needs laser scans; this dataset has none")
+    out = Path(out)
+    if out.exists():
+        raise DatasetError(located(out, None, "exists already: a bag is written into a new folder"))
+    plugin = {"sqlite3": StoragePlugin.SQLITE3, "mcap": StoragePlugin.MCAP}.get(storage)
+    if plugin is None:
+        raise DatasetError(f"storage {storage!r}: choose sqlite3 or mcap")
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    T = ts.types
+    Time, Header = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"]
+    Vec3, Quat = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
+    Point, Pose = T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Pose"]
+    PoseCov, Twist, TwistCov = T["geometry_msgs/msg/PoseWithCovariance"], T["geometry_msgs/msg/Twist"], T["geometry_msgs/msg/TwistWithCovariance"]
+    Transform, TStamped = T["geometry_msgs/msg/Transform"], T["geometry_msgs/msg/TransformStamped"]
+    Odometry, LaserScan, TFMessage, Clock = T[ODOM_TYPE], T[SCAN_TYPE], T[TF_TYPE], T["rosgraph_msgs/msg/Clock"]
+    lid = ds.lidar
+    ang = np.asarray(lid.angles, float)
+    inc = float(ang[1] - ang[0]) if len(ang) > 1 else 0.0
+    zero6 = np.zeros(36)
+
+    def stamp(t):
+        ns = int(round(t * 1e9))
+        return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000), ns
+
+    def quat(yaw):
+        return Quat(x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2))
+
+    def odom_msg(st, frame, child, p):
+        pose = PoseCov(pose=Pose(position=Point(x=float(p[0]), y=float(p[1]), z=0.0), orientation=quat(float(p[2]))), covariance=zero6)
+        tw = TwistCov(twist=Twist(linear=Vec3(x=0.0, y=0.0, z=0.0), angular=Vec3(x=0.0, y=0.0, z=0.0)), covariance=zero6)
+        return Odometry(header=Header(stamp=st, frame_id=frame), child_frame_id=child, pose=pose, twist=tw)
+
+    def tf_msg(st, parent, child, x, y, yaw):
+        tr = Transform(translation=Vec3(x=float(x), y=float(y), z=0.0), rotation=quat(float(yaw)))
+        return TFMessage(transforms=[TStamped(header=Header(stamp=st, frame_id=parent), child_frame_id=child, transform=tr)])
+
+    t0 = float(ds.t[0])
+    if t0 < 0:
+        raise DatasetError(f"{ds.name}: negative timestamps cannot be written to a ROS bag")
+    base_t = 0.0
+    with Writer(out, version=8, storage_plugin=plugin) as w:
+        def conn(topic, typ):
+            return w.add_connection(topic, typ, typestore=ts)
+
+        c_scan, c_odom, c_tf = conn("/scan", SCAN_TYPE), conn("/odom", ODOM_TYPE), conn("/tf", TF_TYPE)
+        c_static, c_clock = conn("/tf_static", TF_TYPE), conn("/clock", "rosgraph_msgs/msg/Clock")
+        c_gt = conn("/ground_truth", ODOM_TYPE) if ds.has_ground_truth else None
+        st, ns = stamp(t0 + base_t)
+        w.write(c_static, ns, ts.serialize_cdr(tf_msg(st, "base_link", "laser", 0.0, 0.0, 0.0), TF_TYPE))
+        for k in range(len(ds)):
+            st, ns = stamp(float(ds.t[k]) + base_t)
+            w.write(c_clock, ns, ts.serialize_cdr(Clock(clock=st), "rosgraph_msgs/msg/Clock"))
+            o = ds.odom[k]
+            w.write(c_odom, ns, ts.serialize_cdr(odom_msg(st, "odom", "base_link", o), ODOM_TYPE))
+            w.write(c_tf, ns, ts.serialize_cdr(tf_msg(st, "odom", "base_link", *o), TF_TYPE))
+            r = np.asarray(ds.ranges[k], np.float32)
+            r = np.where(r >= lid.max_range, np.float32(np.inf), r)  # REP 117: no return is +inf
+            scan = LaserScan(header=Header(stamp=st, frame_id="laser"), angle_min=float(ang[0]), angle_max=float(ang[-1]),
+                             angle_increment=inc, time_increment=0.0, scan_time=0.0, range_min=float(lid.min_range),
+                             range_max=float(lid.max_range), ranges=r, intensities=np.zeros(0, np.float32))
+            w.write(c_scan, ns, ts.serialize_cdr(scan, SCAN_TYPE))
+            if c_gt is not None:
+                w.write(c_gt, ns, ts.serialize_cdr(odom_msg(st, "map", "base_link", ds.gt[k]), ODOM_TYPE))
+    return out
