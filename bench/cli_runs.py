@@ -258,8 +258,13 @@ def cmd_evaluate(args):
     from . import metrics as M
     from .formats import read_map, read_tum
 
-    t_ref, ref = read_tum(args.reference)
-    t_est, est = read_tum(args.estimate)
+    from .rosbag import is_bag, read_bag_trajectory
+
+    def traj(f):  # a TUM file, or a bag: a SLAM system's /tf (map -> odom -> base) or a /ground_truth topic
+        return read_bag_trajectory(f) if is_bag(Path(f)) else read_tum(f)
+
+    t_ref, ref = traj(args.reference)
+    t_est, est = traj(args.estimate)
     i, j = _associate(t_ref, t_est, args.max_diff)
     if len(i) < 2:
         raise BenchError(f"{args.estimate}: fewer than 2 poses match {args.reference} by timestamp (max diff {args.max_diff} s)")
@@ -341,7 +346,7 @@ def add_parsers(sub):
     sp.add_argument("-q", "--quiet", action="store_true")
     sp.set_defaults(func=cmd_run)
 
-    sp = sub.add_parser("evaluate", help="score an estimated TUM trajectory (and map) against a reference, like evo_ape / evo_rpe")
+    sp = sub.add_parser("evaluate", help="score an estimated trajectory (TUM, or a bag: its /tf map -> odom -> base, or /ground_truth) and map against a reference, like evo_ape / evo_rpe")
     sp.add_argument("reference")
     sp.add_argument("estimate")
     sp.add_argument("--align", choices=["none", "se2"], default="se2")

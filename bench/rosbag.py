@@ -357,3 +357,55 @@ def write_rosbag2(ds: Dataset, out, storage: str = "sqlite3") -> Path:
             if c_gt is not None:
                 w.write(c_gt, ns, ts.serialize_cdr(odom_msg(st, "map", "base_link", ds.gt[k]), ODOM_TYPE))
     return out
+
+
+def read_bag_trajectory(path, frame: str = "map", base: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The trajectory a SLAM system published into a bag: the pose of the base in ``frame`` from
+    ``/tf``, composing ``map -> odom`` (the latest one at or before each stamp) with ``odom -> base``
+    when the system publishes the correction (slam_toolbox, Cartographer, the GMapping node), or
+    ``map -> base`` directly; or, when there is no such transform, the ``/ground_truth`` topic.
+    Returns (t (N,), poses (N, 3))."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.highlevel.anyreader import AnyReaderError
+
+    path = Path(path)
+    if not path.exists():
+        raise DatasetError(located(path, None, "bag not found"))
+    tf, gt_t, gt_p = [], [], []
+    try:
+        with AnyReader([_bag_root(path)]) as reader:
+            use = [c for c in reader.connections if (c.msgtype == TF_TYPE and not c.topic.endswith("tf_static"))
+                   or (c.topic == GT_TOPIC and c.msgtype == ODOM_TYPE)]
+            for conn, _t, raw in reader.messages(connections=use):
+                msg = reader.deserialize(raw, conn.msgtype)
+                if conn.msgtype == ODOM_TYPE:
+                    gt_t.append(_stamp(msg))
+                    gt_p.append((msg.pose.pose.position.x, msg.pose.pose.position.y, _yaw(msg.pose.pose.orientation)))
+                    continue
+                for tr in msg.transforms:
+                    v = tr.transform
+                    tf.append((tr.header.stamp.sec + tr.header.stamp.nanosec * 1e-9, tr.header.frame_id.lstrip("/"),
+                               tr.child_frame_id.lstrip("/"), v.translation.x, v.translation.y, _yaw(v.rotation)))
+    except (AnyReaderError, OSError, ValueError, KeyError) as e:
+        raise DatasetError(located(path, None, f"cannot read the bag ({type(e).__name__}: {e})")) from None
+    direct = [x for x in tf if x[1] == frame and (base is None or x[2] == base) and x[2] != "odom"]
+    corr = [x for x in tf if x[1] == frame and x[2] == "odom"]
+    odo = [x for x in tf if x[1] == "odom" and (base is None or x[2] == base)]
+    if corr and odo:
+        ct = np.array([x[0] for x in corr])
+        cp = np.array([x[3:] for x in corr], float)
+        out_t, out_p = [], []
+        for x in odo:
+            k = int(np.searchsorted(ct, x[0], side="right")) - 1
+            if k < 0:
+                continue  # before the first correction
+            out_t.append(x[0])
+            out_p.append(_compose(cp[k:k + 1], np.array(x[3:], float))[0])
+        if out_t:
+            return np.array(out_t), np.array(out_p)
+    if direct:
+        return np.array([x[0] for x in direct]), np.array([x[3:] for x in direct], float)
+    if gt_t:
+        return np.array(gt_t), np.array(gt_p, float)
+    raise DatasetError(located(path, "/tf", f"no {frame} -> base transform (nor {frame} -> odom with odom -> base) "
+                                            f"and no {GT_TOPIC} topic: no trajectory to score"))

@@ -176,3 +176,45 @@ def test_a_bag_in_a_suite_and_in_slam(aces_pair, tmp_path, capsys):
     assert rc == 0, err
     rec = __import__("json").loads(out)
     assert rec["frames"] == 300 and rec["rel_trans_mean"] > 0
+
+
+def test_evaluate_scores_a_slam_systems_tf_in_a_bag_against_our_ground_truth(tmp_path, capsys):
+    """The round trip of the README: our scene as a ROS 2 bag is the reference (its /ground_truth);
+    another system's output bag holds /tf map -> odom (its correction) and odom -> base_link."""
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from bench.simulate import dataset_for
+
+    ds = dataset_for("scene_1", seed=0, sensor="lidar-2d")
+    ref = tmp_path / "ours"
+    write_rosbag2(ds, ref)
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    T = ts.types
+    V, Q, Tr, TS = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"], T["geometry_msgs/msg/Transform"], \
+        T["geometry_msgs/msg/TransformStamped"]
+    Time, Header, TF = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"], T["tf2_msgs/msg/TFMessage"]
+
+    def tfm(ns, parent, child, p):
+        st = Time(sec=ns // 10**9, nanosec=ns % 10**9)
+        tr = Tr(translation=V(x=float(p[0]), y=float(p[1]), z=0.0), rotation=Q(x=0.0, y=0.0, z=math.sin(p[2] / 2), w=math.cos(p[2] / 2)))
+        return ts.serialize_cdr(TF(transforms=[TS(header=Header(stamp=st, frame_id=parent), child_frame_id=child, transform=tr)]),
+                                "tf2_msgs/msg/TFMessage")
+
+    est = tmp_path / "theirs"
+    with Writer(est, version=8) as w:
+        c = w.add_connection("/tf", "tf2_msgs/msg/TFMessage", typestore=ts)
+        for k in range(len(ds)):
+            ns = int(round(ds.t[k] * 1e9))
+            g, o = ds.gt[k], ds.odom[k]  # correction = gt * odom^-1, so map -> base is the ground truth itself
+            dth = g[2] - o[2]
+            cx = g[0] - (math.cos(dth) * o[0] - math.sin(dth) * o[1])
+            cy = g[1] - (math.sin(dth) * o[0] + math.cos(dth) * o[1])
+            w.write(c, ns, tfm(ns, "map", "odom", (cx, cy, dth)))
+            w.write(c, ns + 1, tfm(ns, "odom", "base_link", o))
+    rc, out, err = run_cli(capsys, "evaluate", ref, est, "--align", "none", "--json")
+    assert rc == 0, err
+    res = __import__("json").loads(out)
+    assert res["poses"] == len(ds) and res["ate"]["rmse"] < 1e-6
+    rc, out, err = run_cli(capsys, "evaluate", ref, ref, "--json")  # a bag with no map frame: its /ground_truth
+    assert rc == 0 and __import__("json").loads(out)["ate"]["rmse"] < 1e-9
