@@ -149,7 +149,7 @@ def fmt_ci(x, digits=3) -> str:
     return f"{m:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
 
 
-def paired(df, metric, a, b, keys=("dataset", "seed", "p_particles", "noise")):
+def paired(df, metric, a, b, keys=("dataset", "sensor", "seed", "p_particles", "noise")):
     """Paired samples of ``metric`` for estimators a and b matched on ``keys``."""
     keys = [k for k in keys if k in df]
     A = df[df["estimator"] == a].set_index(keys)[metric]
@@ -173,12 +173,77 @@ def wilcoxon(x, y) -> float:
 
 
 def verdict(x, y, lower_is_better=True) -> tuple[str, float]:
-    """'supported' when x beats y significantly, 'contradicted' when y beats x, else 'not significant'."""
+    """'supported' when x beats y significantly, 'contradicted' when y beats x, else 'not significant'.
+
+    The direction is the signed-rank test's own (the sign of the rank-biserial correlation, the
+    balance of positive and negative ranks), not the median of the differences: the two can
+    disagree (many tiny gains against fewer large losses), and a significant test then speaks for
+    the ranks."""
     p = wilcoxon(x, y)
     if not np.isfinite(p) or p >= ALPHA:
         return "not significant", p
-    better = np.median(x - y) < 0 if lower_is_better else np.median(x - y) > 0
+    r = rank_biserial(x, y)
+    better = r < 0 if lower_is_better else r > 0
     return ("supported" if better else "contradicted"), p
+
+
+VERDICT_RULE = ("A claim is 'supported' when a two-sided Wilcoxon signed-rank test on the paired runs gives p < 0.05 "
+                "and the signed ranks go the claim's way (the sign of r), 'contradicted' when p < 0.05 the other way, "
+                "and 'not significant' otherwise. The effect size is the median paired difference and the matched-pairs "
+                "rank-biserial correlation r (from -1 to 1; positive: the first estimator has the larger values).")
+
+
+def rank_biserial(x, y) -> float:
+    """Matched-pairs rank-biserial correlation of x - y: (sum of positive ranks - sum of negative) / total."""
+    d = np.asarray(x, float) - np.asarray(y, float)
+    d = d[d != 0]
+    if len(d) == 0:
+        return math.nan
+    r = stats.rankdata(np.abs(d))
+    return float((r[d > 0].sum() - r[d < 0].sum()) / r.sum())
+
+
+def _level(noise) -> tuple[str, float]:
+    kind, _, lvl = str(noise).partition(":")
+    try:
+        return kind, float(lvl) if lvl else math.nan
+    except ValueError:
+        return kind, math.nan
+
+
+def degradation_slopes(df, estimator, metric="ate_rmse", family="gaussian",
+                       keys=("dataset", "sensor", "seed", "p_particles")) -> pd.Series:
+    """Least-squares slope of ``metric`` against the noise level of ``family`` for each run group
+    (scene, sensor, seed, N) of ``estimator`` that has at least two levels."""
+    d = df[(df["estimator"] == estimator) & (df["status"] == "ok")].copy()
+    if d.empty or "noise" not in d:
+        return pd.Series(dtype=float)
+    lv = d["noise"].map(_level)
+    d = d[lv.map(lambda v: v[0] == family and np.isfinite(v[1]))]
+    if d.empty:
+        return pd.Series(dtype=float)
+    d["_lvl"] = d["noise"].map(lambda v: _level(v)[1])
+    keys = [k for k in keys if k in d]
+    out = {}
+    for key, g in d.groupby(keys, dropna=False):
+        g = g[np.isfinite(pd.to_numeric(g[metric], errors="coerce"))]
+        if g["_lvl"].nunique() >= 2:
+            out[key] = float(np.polyfit(g["_lvl"].to_numpy(float), g[metric].to_numpy(float), 1)[0])
+    return pd.Series(out, dtype=float)
+
+
+def interaction_verdict(df, a, b, metric="ate_rmse", family="gaussian") -> dict:
+    """Whether ``a`` degrades less than ``b`` as the noise level grows: the interaction of estimator
+    and level, tested on the paired per-group slopes (a's slope against b's), not as two separate
+    tests at each level."""
+    sa, sb = degradation_slopes(df, a, metric, family), degradation_slopes(df, b, metric, family)
+    j = sa.index.intersection(sb.index)
+    x, y = sa.loc[j].to_numpy(float), sb.loc[j].to_numpy(float)
+    v, p = verdict(x, y, lower_is_better=True) if len(j) else ("not tested", math.nan)
+    return {"verdict": v, "p": p, "pairs": int(len(j)), "median_slope_a": float(np.median(x)) if len(j) else math.nan,
+            "median_slope_b": float(np.median(y)) if len(j) else math.nan,
+            "median_difference": float(np.median(x - y)) if len(j) else math.nan,
+            "r": rank_biserial(x, y) if len(j) else math.nan}
 
 
 # ----------------------------------------------------------------------------- document
@@ -607,6 +672,7 @@ def claims(df) -> pd.DataFrame:
         v, p = verdict(x, y, lower)
         rows.append({"claim": claim, "verdict": v,
                      "evidence": f"{what}: median {np.median(x):.4g} vs {np.median(y):.4g} over {len(x)} paired runs, "
+                                 f"median difference {np.median(x - y):+.3g}, r = {rank_biserial(x, y):+.2f}, "
                                  f"Wilcoxon p = {p:.3g}" if np.isfinite(p) else f"{what}: {len(x)} pairs, no test possible"})
 
     # accuracy is the ATE where there is a ground-truth trajectory, else the relation error (real logs)
@@ -619,14 +685,16 @@ def claims(df) -> pd.DataFrame:
     x, y = paired(ok, acc, "fastslam-pso", "fastslam-de")
     add("FastSLAM-PSO is more accurate than FastSLAM-DE", x, y, True, acc_name)
     tcol = _time_col(ok[ok["estimator"].isin(FASTSLAM_VARIANTS)])
-    x, y = paired(ok, tcol, "fastslam-pso", "fastslam-de")
-    add("FastSLAM-PSO is faster than FastSLAM-DE", x, y, True, "CPU time (s)" if tcol == "cpu_s" else "mapping time (s)")
+    if tcol in ok:
+        x, y = paired(ok, tcol, "fastslam-pso", "fastslam-de")
+        add("FastSLAM-PSO is faster than FastSLAM-DE", x, y, True, "CPU time (s)" if tcol == "cpu_s" else "mapping time (s)")
     if "ess_frac_mean" in ok:
         x, y = paired(ok, "ess_frac_mean", "fastslam-pso", "fastslam")
         add("PSO mitigates particle degeneration (higher N_eff / N than FastSLAM)", x, y, False, "mean N_eff / N")
     if "distinct_frac_mean" in ok:
         x, y = paired(ok, "distinct_frac_mean", "fastslam-pso", "fastslam")
         add("PSO keeps more distinct particles than FastSLAM", x, y, False, "mean distinct / N")
+    rows.extend(noise_claims(ok, acc, acc_name))
     # accuracy levels off near N = 80 to 90
     for sc in sorted(ok["dataset"].unique()):
         d = _sweep(ok, sc)
@@ -652,6 +720,62 @@ def claims(df) -> pd.DataFrame:
                                  f"Kruskal-Wallis across N: p = {kw:.3g}; mean ATE at N = {int(means.index.min())}: "
                                  f"{means.iloc[0]:.3f} m, at N = {int(means.index.max())}: {means.iloc[-1]:.3f} m"})
     return pd.DataFrame(rows)
+
+
+def noise_claims(ok, acc="ate_rmse", acc_name="ATE RMSE (m)") -> list[dict]:
+    """The paper's robustness claims, where the runs vary the noise: PSO is more accurate than
+    FastSLAM at the highest gaussian level and under each non-Gaussian family, degrades less as the
+    level grows (the interaction), holds in the large scene_2, and keeps more N_eff at high noise;
+    per sensor when the runs use several."""
+    if "noise" not in ok or ok["noise"].nunique() < 2 or acc not in ok:
+        return []
+    rows = []
+    sensors = sorted(ok["sensor"].dropna().unique()) if "sensor" in ok and ok["sensor"].notna().any() else [None]
+    keys = ("dataset", "seed", "p_particles")
+    for sen in sensors:
+        d = ok if sen is None else ok[ok["sensor"] == sen]
+        tag = f" ({sen} sensor)" if sen is not None and len(sensors) > 1 else ""
+        levels = sorted({_level(n)[1] for n in d["noise"].dropna() if _level(n)[0] == "gaussian" and np.isfinite(_level(n)[1])})
+        tests = []
+        if levels:
+            tests.append((f"gaussian:{levels[-1]:g}", f"PSO is more accurate than FastSLAM under high noise (gaussian x{levels[-1]:g})"))
+        for fam in sorted({_level(n)[0] for n in d["noise"].dropna()} - {"gaussian", "none"}):
+            for nz in sorted(n for n in d["noise"].dropna().unique() if _level(n)[0] == fam):
+                tests.append((nz, f"PSO is more accurate than FastSLAM under {nz} noise"))
+        for nz, claim in tests:
+            dn = d[d["noise"] == nz]
+            x, y = paired(dn, acc, "fastslam-pso", "fastslam", keys)
+            _add_row(rows, claim + tag, x, y, True, acc_name)
+        if len(levels) >= 2:
+            it = interaction_verdict(d, "fastslam-pso", "fastslam", acc)
+            rows.append({"claim": "PSO degrades less than FastSLAM as gaussian noise grows (estimator x level interaction)" + tag,
+                         "verdict": it["verdict"],
+                         "evidence": f"slope of {acc_name} per unit of noise level, per scene and seed: median "
+                                     f"{it['median_slope_a']:.4g} (PSO) vs {it['median_slope_b']:.4g} (FastSLAM) over "
+                                     f"{it['pairs']} pairs, median difference {it['median_difference']:+.3g}, r = {it['r']:+.2f}, "
+                                     f"Wilcoxon p = {it['p']:.3g}"})
+        if "scene_2" in set(d["dataset"]):
+            x, y = paired(d[d["dataset"] == "scene_2"], acc, "fastslam-pso", "fastslam", ("seed", "p_particles", "noise"))
+            _add_row(rows, "PSO's advantage holds in the large-scale scene_2" + tag, x, y, True, acc_name)
+        if levels and "ess_frac_mean" in d:
+            dn = d[d["noise"] == f"gaussian:{levels[-1]:g}"]
+            for col, what in (("ess_frac_mean", "mean N_eff / N"), ("distinct_frac_mean", "mean distinct / N")):
+                if col in dn:
+                    x, y = paired(dn, col, "fastslam-pso", "fastslam", keys)
+                    _add_row(rows, f"PSO mitigates degeneration under high noise ({what}, gaussian x{levels[-1]:g})" + tag,
+                             x, y, False, what)
+    return rows
+
+
+def _add_row(rows, claim, x, y, lower, what):
+    if len(x) == 0:
+        rows.append({"claim": claim, "verdict": "not tested", "evidence": f"no paired runs for {what}"})
+        return
+    v, p = verdict(x, y, lower)
+    rows.append({"claim": claim, "verdict": v,
+                 "evidence": (f"{what}: median {np.median(x):.4g} vs {np.median(y):.4g} over {len(x)} paired runs, median "
+                              f"difference {np.median(x - y):+.3g}, r = {rank_biserial(x, y):+.2f}, Wilcoxon p = {p:.3g}")
+                 if np.isfinite(p) else f"{what}: {len(x)} pairs, no test possible"})
 
 
 def failures_table(df) -> pd.DataFrame:
@@ -883,7 +1007,7 @@ def render_report(results, out=None, title=None, suite_description: str = "") ->
     doc.h(2, "Claims of the paper, measured")
     ct = claims(df)
     if not ct.empty:
-        doc.table(ct, "Verdict at the 5 % level of a two-sided test; 'not significant' means the data neither support nor contradict the claim.")
+        doc.table(ct, VERDICT_RULE)
 
     real_section(doc, df, series)
 

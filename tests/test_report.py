@@ -170,3 +170,59 @@ def test_real_log_report_regenerates_from_its_compact_results(rendered_real, tmp
     strip = lambda s: "\n".join(l for l in s.splitlines() if "Rendered" not in l)  # noqa: E731
     assert strip(again["markdown"].read_text()) == strip(rep["markdown"].read_text())
     assert again["figures"] == rep["figures"]
+
+
+# ----------------------------------------------------------------------------- robustness claims
+def _noise_results(slope_pso, slope_fs, seeds=12, seed=0):
+    rng = np.random.default_rng(seed)
+    rows = []
+    for s in range(seeds):
+        for lvl in (0.5, 1.0, 2.0, 4.0):
+            for est, slope in (("fastslam-pso", slope_pso), ("fastslam", slope_fs)):
+                rows.append({"status": "ok", "dataset": "scene_1", "sensor": "reference", "seed": s, "p_particles": 30,
+                             "estimator": est, "run": est, "noise": f"gaussian:{lvl:g}",
+                             "ate_rmse": 1.0 + slope * lvl + rng.normal(0, 0.05)})
+    return pd.DataFrame(rows)
+
+
+def test_the_interaction_test_sees_an_estimator_that_degrades_faster():
+    from bench.report import interaction_verdict
+
+    it = interaction_verdict(_noise_results(0.1, 0.5), "fastslam-pso", "fastslam")
+    assert it["verdict"] == "supported" and it["p"] < 0.01 and it["pairs"] == 12
+    assert it["median_slope_a"] == pytest.approx(0.1, abs=0.05) and it["median_slope_b"] == pytest.approx(0.5, abs=0.05)
+    assert it["r"] == pytest.approx(-1.0)
+    worse = interaction_verdict(_noise_results(0.5, 0.1), "fastslam-pso", "fastslam")
+    assert worse["verdict"] == "contradicted"
+
+
+def test_the_interaction_test_finds_nothing_without_an_interaction():
+    from bench.report import interaction_verdict
+
+    # the same slope for both, PSO only offset: no interaction, whatever the levels
+    df = _noise_results(0.3, 0.3, seed=3)
+    df.loc[df["estimator"] == "fastslam-pso", "ate_rmse"] -= 0.2
+    it = interaction_verdict(df, "fastslam-pso", "fastslam")
+    assert it["verdict"] == "not significant", it
+
+
+def test_noise_claims_rows_state_effect_size_and_the_rule():
+    from bench.report import VERDICT_RULE, claims
+
+    ct = claims(_noise_results(0.1, 0.5))
+    row = ct[ct["claim"].str.contains("degrades less")].iloc[0]
+    assert row["verdict"] == "supported" and "r = " in row["evidence"] and "median difference" in row["evidence"]
+    high = ct[ct["claim"].str.contains("high noise")].iloc[0]
+    assert high["verdict"] == "supported" and "gaussian x4" in high["claim"]
+    assert "rank-biserial" in VERDICT_RULE and "p < 0.05" in VERDICT_RULE
+
+
+def test_a_verdict_follows_the_signed_ranks_not_the_median_difference():
+    from bench.report import rank_biserial, verdict
+
+    # 21 tiny gains for x and 19 large losses: the median difference favours x, the ranks do not
+    x = np.r_[np.full(21, 0.99), np.full(19, 3.0)] + np.linspace(0, 1e-3, 40)
+    y = np.ones(40)
+    assert np.median(x - y) < 0 and rank_biserial(x, y) > 0
+    v, p = verdict(x, y, lower_is_better=True)
+    assert p < 0.05 and v == "contradicted"
