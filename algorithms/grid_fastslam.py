@@ -315,9 +315,23 @@ class GridFastSLAM(Estimator):
         """The best particle's ancestral path (T, 3)."""
         return ancestral_path(self.hist_poses, self.hist_parent, self.best)
 
+    def covariance(self) -> np.ndarray | None:
+        """The weighted covariance (3, 3) of the particles' poses about the estimate (the best
+        particle), headings wrapped: the spread a consistent filter's error should match (NEES)."""
+        if not self.diagnostics.get("updated") or self.logw is None:
+            return None
+        w = np.exp(self.logw - self.logw.max())
+        w /= w.sum()
+        d = self.poses - self.poses[self.best]
+        d[:, 2] = (d[:, 2] + math.pi) % (2 * math.pi) - math.pi
+        return (d * w[:, None]).T @ d + np.eye(3) * 1e-10
+
     def map(self) -> MapEstimate:
         return MapEstimate(prob=self.maps.probability(self.best), spec=self.spec)
 
 
 ESTIMATORS.add("fastslam-pso", GridFastSLAM, "grid FastSLAM with the paper's PSO move (w=0.5, c1=c2=1.5, 10 iterations) before the update", optimiser="pso")
 ESTIMATORS.add("fastslam-de", GridFastSLAM, "grid FastSLAM with a DE/rand/1/bin move (F=0.5, CR=0.9, 10 iterations) before the update", optimiser="de")
+ESTIMATORS.add("fastslam-pso-cw", GridFastSLAM, "grid FastSLAM with the paper's PSO move and the weights corrected for it "
+               "(p(moved | prev, u) / p(predicted | prev, u)): a consistent version of the paper's move",
+               optimiser="pso", correct_weights=True)

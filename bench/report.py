@@ -27,7 +27,9 @@ from tabulate import tabulate  # noqa: E402
 from .errors import BenchError, ConfigError  # noqa: E402
 
 FASTSLAM_VARIANTS = ["fastslam", "fastslam-pso", "fastslam-de"]
+CORRECTED = "fastslam-pso-cw"  # the paper's move with the weights corrected for it
 LABELS = {"fastslam": "FastSLAM", "fastslam-pso": "FastSLAM-PSO", "fastslam-de": "FastSLAM-DE", "ekf-slam": "EKF-SLAM",
+          "fastslam-pso-cw": "FastSLAM-PSO, weights corrected",
           "kiss-icp": "KISS-ICP", "odometry": "odometry", "fastslam-landmarks": "FastSLAM 1.0 (landmarks)",
           "fastslam-landmarks-pso": "FastSLAM 1.0-PSO", "fastslam-landmarks-de": "FastSLAM 1.0-DE"}
 _PALETTE = ["#2ca02c", "#1f77b4", "#d62728", "#9467bd", "#ff7f0e", "#7f7f7f", "#8c564b", "#e377c2", "#17becf", "#bcbd22"]
@@ -547,6 +549,46 @@ def fig_noise(doc, df):
     return order
 
 
+def fig_noise_curves(doc, df):
+    """ATE and N_eff / N against the noise setting, one column per (sensor, scene), one line per estimator."""
+    d = df[(df["status"] == "ok") & df["noise"].notna()] if "noise" in df else pd.DataFrame()
+    if d.empty or d["noise"].nunique() < 2:
+        return
+    order = sorted(d["noise"].unique(), key=lambda v: (_level(v)[0] != "gaussian", _level(v)[0], _level(v)[1]))
+    sensors = sorted(d["sensor"].dropna().unique()) if "sensor" in d and d["sensor"].notna().any() else [None]
+    cols = [(sen, sc) for sen in sensors for sc in sorted(d["dataset"].unique())]
+    fig, axes = plt.subplots(2, len(cols), figsize=(4.6 * len(cols), 6.4), squeeze=False)
+    x = np.arange(len(order))
+    for j, (sen, sc) in enumerate(cols):
+        dd = d[(d["dataset"] == sc) & ((d["sensor"] == sen) if sen is not None else True)]
+        for e in [e for e in ESTIMATORS_ORDER if e in set(dd["estimator"])]:
+            de = dd[dd["estimator"] == e]
+            for i, (col, ax) in enumerate((("ate_rmse", axes[0][j]), ("ess_frac_mean", axes[1][j]))):
+                if col not in de or not pd.to_numeric(de[col], errors="coerce").notna().any():
+                    continue
+                m = [mean_ci(de[de["noise"] == nz][col]) for nz in order]
+                mu = np.array([v[0] for v in m])
+                lo = np.array([v[1] if np.isfinite(v[1]) else v[0] for v in m])
+                hi = np.array([v[2] if np.isfinite(v[2]) else v[0] for v in m])
+                ax.plot(x, mu, "o-", color=colour(e), label=label(e), lw=1.2, ms=3)
+                ax.fill_between(x, lo, hi, color=colour(e), alpha=0.15)
+        axes[0][j].set_title(f"{sc}" + (f", {sen} sensor" if sen else ""), fontsize=9)
+        axes[0][j].set_ylabel("ATE RMSE (m)")
+        axes[0][j].set_yscale("log")
+        axes[1][j].set_ylabel("mean N_eff / N")
+        axes[1][j].set_ylim(0, 1.05)
+        for ax in axes[:, j]:
+            ax.set_xticks(x)
+            ax.set_xticklabels(order, rotation=35, fontsize=7)
+            ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=7)
+    doc.fig(fig, "fig_noise_curves", "Accuracy (top) and effective sample size (bottom) against the noise model and level, "
+                                     "per sensor and scene (mean and 95 % CI over seeds)")
+
+
+ESTIMATORS_ORDER = ["fastslam", "fastslam-pso", "fastslam-pso-cw", "fastslam-de", "ekf-slam", "kiss-icp", "odometry"]
+
+
 def fig_time_vs_n(doc, df, scenes):
     fig, axes = plt.subplots(1, len(scenes), figsize=(5 * len(scenes), 3.6), squeeze=False)
     drawn = False
@@ -694,6 +736,19 @@ def claims(df) -> pd.DataFrame:
     if "distinct_frac_mean" in ok:
         x, y = paired(ok, "distinct_frac_mean", "fastslam-pso", "fastslam")
         add("PSO keeps more distinct particles than FastSLAM", x, y, False, "mean distinct / N")
+    if CORRECTED in set(ok["estimator"]):
+        # the paper's move biases the posterior (its weights ignore that PSO moved the particles): put
+        # it beside the same move with the weights corrected for it
+        x, y = paired(ok, acc, "fastslam-pso", CORRECTED)
+        add("The paper's PSO move is more accurate than the same move with corrected weights", x, y, True, acc_name)
+        x, y = paired(ok, "ess_frac_mean", "fastslam-pso", CORRECTED) if "ess_frac_mean" in ok else ([], [])
+        add("The paper's PSO move keeps a higher N_eff / N than the move with corrected weights", x, y, False, "mean N_eff / N")
+        if "nees_mean" in ok:
+            ok = ok.copy()
+            ok["nees_dev"] = np.abs(np.log(pd.to_numeric(ok["nees_mean"], errors="coerce") / 3.0))
+            x, y = paired(ok, "nees_dev", CORRECTED, "fastslam-pso")
+            add("The move with corrected weights is more consistent than the paper's (particle spread against the "
+                "actual error: NEES nearer 3, the pose's dimension)", x, y, True, "|log(mean NEES / 3)|")
     rows.extend(noise_claims(ok, acc, acc_name))
     # accuracy levels off near N = 80 to 90
     for sc in sorted(ok["dataset"].unique()):
@@ -1072,12 +1127,20 @@ def render_report(results, out=None, title=None, suite_description: str = "") ->
     if "noise" in df and df["noise"].nunique() > 1:
         doc.h(2, "Accuracy as noise grows")
         nz = fig_noise(doc, df)
+        fig_noise_curves(doc, df)
         if nz:
             ok = df[(df["status"] == "ok") & df["noise"].notna()]
+            keys = [k for k in ("sensor", "dataset", "run", "noise") if k in ok]
             rows = []
-            for (run, noise), g in ok.groupby(["run", "noise"]):
-                rows.append({"run": run, "noise": noise, "ATE RMSE (m)": fmt_ci(g["ate_rmse"]), "seeds": g["seed"].nunique()})
-            doc.table(pd.DataFrame(rows))
+            for key, g in ok.groupby(keys, dropna=False):
+                row = dict(zip(keys, key if isinstance(key, tuple) else (key,)))
+                row["seeds"] = g["seed"].nunique()
+                for col, name in (("ate_rmse", "ATE RMSE (m)"), ("rpe_trans_rmse", "RPE trans (m)"), ("iou", "map IoU"),
+                                  ("ess_frac_mean", "N_eff / N"), ("nees_mean", "mean NEES")):
+                    if col in g and pd.to_numeric(g[col], errors="coerce").notna().any():
+                        row[name] = fmt_ci(g[col])
+                rows.append(row)
+            doc.table(pd.DataFrame(rows).fillna("-"))
 
 
     doc.h(2, "Per-step cost")

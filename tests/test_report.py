@@ -226,3 +226,35 @@ def test_a_verdict_follows_the_signed_ranks_not_the_median_difference():
     assert np.median(x - y) < 0 and rank_biserial(x, y) > 0
     v, p = verdict(x, y, lower_is_better=True)
     assert p < 0.05 and v == "contradicted"
+
+
+def test_claims_put_the_papers_move_beside_the_corrected_one():
+    from bench.report import claims
+
+    rng = np.random.default_rng(1)
+    rows = []
+    for s in range(10):
+        for est, ate, ess, nees in (("fastslam-pso", 1.0, 0.3, 30.0), ("fastslam-pso-cw", 0.8, 0.2, 3.5)):
+            rows.append({"status": "ok", "dataset": "scene_1", "sensor": "reference", "seed": s, "p_particles": 30,
+                         "estimator": est, "run": est, "noise": "gaussian:1", "ate_rmse": ate + rng.normal(0, 0.01),
+                         "ess_frac_mean": ess + rng.normal(0, 0.01), "nees_mean": nees * np.exp(rng.normal(0, 0.1))})
+    ct = claims(pd.DataFrame(rows)).set_index("claim")["verdict"]
+    assert ct["The paper's PSO move is more accurate than the same move with corrected weights"] == "contradicted"
+    assert ct["The paper's PSO move keeps a higher N_eff / N than the move with corrected weights"] == "supported"
+    assert ct[next(c for c in ct.index if c.startswith("The move with corrected weights is more consistent"))] == "supported"
+
+
+def test_a_noise_report_renders_the_curves_and_the_robustness_claims(tmp_path):
+    df = _noise_results(0.1, 0.5)
+    df["run_id"] = [f"r{k}" for k in range(len(df))]
+    df["experiment"] = "noise"
+    df["ess_frac_mean"] = 0.3
+    for col in ("mapping_s", "cpu_s", "step_median_ms", "step_max_ms", "peak_rss_mb", "distinct_frac_mean", "resample_rate"):
+        df[col] = 1.0
+    src = tmp_path / "src"
+    src.mkdir()
+    df.to_csv(src / "results.csv", index=False)
+    rep = render_report(src, tmp_path / "out", title="noise mini")
+    md = rep["markdown"].read_text()
+    assert (rep["out"] / "figures" / "fig_noise_curves.png").exists()
+    assert "degrades less than FastSLAM as gaussian noise grows" in md and "rank-biserial" in md
