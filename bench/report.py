@@ -54,13 +54,19 @@ REAL_ESTIMATORS = ["fastslam", "fastslam-pso", "fastslam-de", "kiss-icp", "odome
 ALPHA = 0.05
 
 
-def colour(estimator: str) -> str:
-    """One colour per estimator, the same in every figure (green for plain FastSLAM, as the paper)."""
-    from algorithms import ESTIMATORS
+_COLOURS = {"fastslam": "#2ca02c", "fastslam-pso": "#1f77b4", "fastslam-de": "#d62728", "fastslam-pso-cw": "#9467bd",
+            "fastslam-landmarks": "#8c564b", "fastslam-landmarks-pso": "#17becf", "fastslam-landmarks-de": "#e377c2",
+            "odometry": "#7f7f7f", "kiss-icp": "#bcbd22", "ekf-slam": "#ff7f0e"}
 
-    names = ESTIMATORS.names()
-    i = names.index(estimator) if estimator in names else len(names) + abs(hash(estimator)) % 5
-    return _PALETTE[i % len(_PALETTE)]
+
+def colour(estimator: str) -> str:
+    """One colour per estimator, the same in every figure and every process (green for plain
+    FastSLAM, as the paper); an estimator without one gets a colour from a stable hash of its name."""
+    if estimator in _COLOURS:
+        return _COLOURS[estimator]
+    import hashlib
+
+    return _PALETTE[int(hashlib.sha1(estimator.encode()).hexdigest(), 16) % len(_PALETTE)]
 
 
 def label(estimator: str) -> str:

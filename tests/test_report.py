@@ -258,3 +258,16 @@ def test_a_noise_report_renders_the_curves_and_the_robustness_claims(tmp_path):
     md = rep["markdown"].read_text()
     assert (rep["out"] / "figures" / "fig_noise_curves.png").exists()
     assert "degrades less than FastSLAM as gaussian noise grows" in md and "rank-biserial" in md
+
+
+def test_colours_are_fixed_and_the_same_in_every_process():
+    import subprocess
+    import sys
+
+    from bench.report import colour
+
+    assert colour("fastslam") == "#2ca02c"  # green for plain FastSLAM, as the paper
+    code = "from bench.report import colour; print(colour('my-estimator'))"
+    runs = {subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
+                           env={**__import__('os').environ, "PYTHONHASHSEED": str(k)}).stdout.strip() for k in (1, 2, 3)}
+    assert len(runs) == 1 and runs.pop() == colour("my-estimator")
