@@ -318,7 +318,7 @@ class GridFastSLAM(Estimator):
     def covariance(self) -> np.ndarray | None:
         """The weighted covariance (3, 3) of the particles' poses about the estimate (the best
         particle), headings wrapped: the spread a consistent filter's error should match (NEES)."""
-        if not self.diagnostics.get("updated") or self.logw is None:
+        if not self.diagnostics.get("updated"):
             return None
         w = np.exp(self.logw - self.logw.max())
         w /= w.sum()

@@ -22,6 +22,22 @@ def wrap_angle(a):
     return w if w.ndim else float(w)
 
 
+def se2_compose(a, b):
+    """a (+) b for planar poses: each side one pose (3,) or rows of poses (N, 3)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
+    return np.stack([a[..., 0] + c * b[..., 0] - s * b[..., 1], a[..., 1] + s * b[..., 0] + c * b[..., 1],
+                     wrap_angle(a[..., 2] + b[..., 2])], axis=-1)
+
+
+def se2_between(a, b):
+    """a^-1 (+) b: pose b seen from pose a (poses (3,) or rows (N, 3))."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
+    dx, dy = b[..., 0] - a[..., 0], b[..., 1] - a[..., 1]
+    return np.stack([c * dx + s * dy, -s * dx + c * dy, wrap_angle(b[..., 2] - a[..., 2])], axis=-1)
+
+
 @dataclass(frozen=True)
 class MapSpec:
     """A regular grid over the plane: cell (row i, col j) covers

@@ -245,13 +245,11 @@ def _print_summary(df):
 def _associate(t_ref, t_est, max_diff):
     if len(t_ref) == len(t_est) and np.allclose(t_ref, t_est, atol=max_diff):
         return np.arange(len(t_ref)), np.arange(len(t_est))
-    order = np.argsort(t_ref)
-    tr = t_ref[order]
-    pos = np.clip(np.searchsorted(tr, t_est), 1, len(tr) - 1)
-    left, right = tr[pos - 1], tr[pos]
-    pick = np.where(np.abs(t_est - left) <= np.abs(right - t_est), pos - 1, pos)
-    ok = np.abs(tr[pick] - t_est) <= max_diff
-    return order[pick[ok]], np.nonzero(ok)[0]
+    from .formats import nearest_stamps
+
+    idx, off = nearest_stamps(t_ref, t_est)
+    ok = off <= max_diff
+    return idx[ok], np.nonzero(ok)[0]
 
 
 def cmd_evaluate(args):

@@ -25,6 +25,25 @@ def write_tum(path, t, poses) -> Path:
     return path
 
 
+def yaw_of_quaternion(qx, qy, qz, qw):
+    """Heading (rad) of a unit quaternion (numbers or arrays)."""
+    return np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+
+
+def nearest_stamps(t_ref, t) -> tuple[np.ndarray, np.ndarray]:
+    """For each time in ``t``: the index into ``t_ref`` of the nearest stamp (the earlier one on a
+    tie; evo's association) and how far it is (s)."""
+    t_ref, t = np.asarray(t_ref, float), np.asarray(t, float)
+    order = np.argsort(t_ref, kind="stable")
+    tr = t_ref[order]
+    if len(tr) == 1:
+        pick = np.zeros(len(t), dtype=int)
+    else:
+        pos = np.clip(np.searchsorted(tr, t), 1, len(tr) - 1)
+        pick = np.where(np.abs(t - tr[pos - 1]) <= np.abs(tr[pos] - t), pos - 1, pos)
+    return order[pick], np.abs(tr[pick] - t)
+
+
 def read_tum(path) -> tuple[np.ndarray, np.ndarray]:
     """Read a TUM file: (t (N,), planar poses (N, 3)); yaw from the quaternion."""
     path = Path(path)
@@ -52,7 +71,7 @@ def read_tum(path) -> tuple[np.ndarray, np.ndarray]:
         raise DatasetError(located(path, None, "no poses in trajectory file"))
     a = np.array(rows)
     qx, qy, qz, qw = a[:, 4], a[:, 5], a[:, 6], a[:, 7]
-    yaw = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+    yaw = yaw_of_quaternion(qx, qy, qz, qw)
     return a[:, 0], np.column_stack([a[:, 1], a[:, 2], yaw])
 
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.ndimage import binary_dilation
 
-from algorithms.types import wrap_angle
+from algorithms.types import se2_between, wrap_angle
 
 
 @dataclass
@@ -84,10 +84,7 @@ def ate(ref, est, alignment: str = "se2") -> MetricResult:
     return MetricResult.of("ate", "m", np.linalg.norm(a[:, :2] - ref[:, :2], axis=1), alignment=alignment)
 
 
-def _between(a, b):
-    c, s = np.cos(a[:, 2]), np.sin(a[:, 2])
-    dx, dy = b[:, 0] - a[:, 0], b[:, 1] - a[:, 1]
-    return np.column_stack([c * dx + s * dy, -s * dx + c * dy, wrap_angle(b[:, 2] - a[:, 2])])
+_between = se2_between  # rows of poses (N, 3)
 
 
 def pairs(poses, delta: float, unit: str = "frames"):

@@ -31,10 +31,11 @@ from pathlib import Path
 
 import numpy as np
 
-from algorithms.types import LidarSpec, MapSpec
+from algorithms.types import LidarSpec, MapSpec, se2_between, se2_compose
 
 from .dataset import Dataset
 from .errors import DatasetError, located
+from .formats import nearest_stamps, yaw_of_quaternion
 
 SCAN_TYPE = "sensor_msgs/msg/LaserScan"
 ODOM_TYPE = "nav_msgs/msg/Odometry"
@@ -56,11 +57,19 @@ def _bag_root(p: Path) -> Path:
 
 
 def _yaw(q) -> float:
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    return float(yaw_of_quaternion(q.x, q.y, q.z, q.w))
 
 
 def _stamp(msg) -> float:
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def _transforms(msg):
+    """(stamp, parent, child, x, y, yaw) of each transform of a tf2_msgs/TFMessage."""
+    for tr in msg.transforms:
+        v = tr.transform
+        yield (_stamp(tr), tr.header.frame_id.lstrip("/"), tr.child_frame_id.lstrip("/"), v.translation.x, v.translation.y,
+               _yaw(v.rotation))
 
 
 def _pick(path, conns, msgtype, name, what, option):
@@ -90,13 +99,6 @@ def _interp_pose(ts, poses, t):
     return np.column_stack([x, y, (a + math.pi) % (2 * math.pi) - math.pi])
 
 
-def _compose(a, b):
-    """SE(2) a * b for rows of poses (N, 3) and one pose b (3,)."""
-    c, s = np.cos(a[:, 2]), np.sin(a[:, 2])
-    return np.column_stack([a[:, 0] + c * b[0] - s * b[1], a[:, 1] + s * b[0] + c * b[1],
-                            (a[:, 2] + b[2] + math.pi) % (2 * math.pi) - math.pi])
-
-
 def read_rosbag(path, scan_topic: str | None = None, odom_topic: str | None = None, relations="auto", gt=None,
                 resolution: float = 0.05, map_margin: float = 20.0, max_diff: float = 0.01, name: str | None = None,
                 odom_at: str = "interpolate") -> Dataset:
@@ -105,7 +107,6 @@ def read_rosbag(path, scan_topic: str | None = None, odom_topic: str | None = No
     the scan, what a CARMEN logger writes into its laser lines)."""
     try:
         from rosbags.highlevel import AnyReader
-        from rosbags.interfaces import ConnectionExtRosbag2  # noqa: F401  (present in every supported version)
     except ImportError:  # pragma: no cover - rosbags is a dependency
         raise DatasetError(located(path, None, "reading ROS bags needs the 'rosbags' package (pip install rosbags)")) from None
     from rosbags.highlevel.anyreader import AnyReaderError
@@ -168,14 +169,11 @@ def read_rosbag(path, scan_topic: str | None = None, odom_topic: str | None = No
                 odo_p.append((msg.pose.pose.position.x, msg.pose.pose.position.y, _yaw(q)))
             else:
                 static = conn.topic.endswith("tf_static")
-                for tr in msg.transforms:
-                    v = tr.transform
-                    item = (tr.header.frame_id.lstrip("/"), tr.child_frame_id.lstrip("/"), v.translation.x, v.translation.y,
-                            _yaw(v.rotation))
+                for item in _transforms(msg):
                     if static:
-                        tf_static[(item[0], item[1])] = item[2:]
+                        tf_static[(item[1], item[2])] = item[3:]
                     else:
-                        tf_dyn.append((tr.header.stamp.sec + tr.header.stamp.nanosec * 1e-9,) + item)
+                        tf_dyn.append(item)
     finally:
         reader.close()
     if not scans:
@@ -213,7 +211,7 @@ def read_rosbag(path, scan_topic: str | None = None, odom_topic: str | None = No
         mx, my, myaw = mount
         if abs(mx) > 1e-6 or abs(my) > 1e-6:
             pose_frame = "laser"
-            odom = _compose(odom, np.array([mx, my, myaw]))
+            odom = se2_compose(odom, np.array([mx, my, myaw]))
         else:
             angles = angles + myaw
     lidar = LidarSpec(angles=angles, max_range=float(rmax), min_range=float(rmin), range_sigma=0.01)
@@ -240,7 +238,7 @@ def read_rosbag(path, scan_topic: str | None = None, odom_topic: str | None = No
         gt_arr = _nearest_poses(np.array(gt_t), np.array(gt_p), t, max_diff, f"{path}: {GT_TOPIC}")
     if np.isfinite(gt_arr).all():
         if pose_frame == "laser":
-            gt_arr = _compose(gt_arr, np.array(mount))
+            gt_arr = se2_compose(gt_arr, np.array(mount))
     meta = {"source": "rosbag", "bag": str(path), "scan_topic": scan_c[0].topic, "odometry": odom_source,
             "laser_frame": frame, "pose_frame": pose_frame, "relations_file": str(rel_path) if rel_path else None,
             "ground_truth_file": str(gt) if gt is not None else None, "range_counts": counts}
@@ -251,13 +249,7 @@ def read_rosbag(path, scan_topic: str | None = None, odom_topic: str | None = No
 def _relations_in(rel, m):
     """Relations (i, j, dx, dy, dyaw) between base poses, as relations between laser poses T^-1 * r * T."""
     out = rel.copy()
-    c, s = math.cos(m[2]), math.sin(m[2])
-    inv = np.array([-(c * m[0] + s * m[1]), s * m[0] - c * m[1], -m[2]])
-    r = _compose(rel[:, 2:5], m)  # r * T
-    ci, si = math.cos(inv[2]), math.sin(inv[2])  # T^-1 * (r * T)
-    out[:, 2] = inv[0] + ci * r[:, 0] - si * r[:, 1]
-    out[:, 3] = inv[1] + si * r[:, 0] + ci * r[:, 1]
-    out[:, 4] = (inv[2] + r[:, 2] + math.pi) % (2 * math.pi) - math.pi
+    out[:, 2:5] = se2_between(m, se2_compose(rel[:, 2:5], m))  # T^-1 * (r * T)
     return out
 
 
@@ -270,18 +262,13 @@ def _gt_from_tum(path: Path, t: np.ndarray, max_diff: float) -> np.ndarray:
 
 def _nearest_poses(tg, pg, t, max_diff, where) -> np.ndarray:
     """The pose nearest in time to each scan stamp (evo's association), within ``max_diff`` seconds."""
-    order = np.argsort(tg, kind="stable")
-    tg, pg = tg[order], pg[order]
-    pos = np.clip(np.searchsorted(tg, t), 1, len(tg) - 1) if len(tg) > 1 else np.zeros(len(t), int)
-    left = np.maximum(pos - 1, 0)
-    pick = np.where(np.abs(t - tg[left]) <= np.abs(tg[pos] - t), left, pos)
-    off = np.abs(tg[pick] - t)
+    idx, off = nearest_stamps(tg, t)
     bad = off > max_diff
     if bad.any():
         k = int(np.flatnonzero(bad)[0])
         raise DatasetError(located(where, None, f"{int(bad.sum())} of {len(t)} scans have no pose within {max_diff:g} s "
                                                f"(the first at t = {t[k]:.6f}, nearest pose {off[k]:.3g} s away)"))
-    return pg[pick]
+    return np.asarray(pg, float)[idx]
 
 
 # ----------------------------------------------------------------------------- writing
@@ -382,10 +369,7 @@ def read_bag_trajectory(path, frame: str = "map", base: str | None = None) -> tu
                     gt_t.append(_stamp(msg))
                     gt_p.append((msg.pose.pose.position.x, msg.pose.pose.position.y, _yaw(msg.pose.pose.orientation)))
                     continue
-                for tr in msg.transforms:
-                    v = tr.transform
-                    tf.append((tr.header.stamp.sec + tr.header.stamp.nanosec * 1e-9, tr.header.frame_id.lstrip("/"),
-                               tr.child_frame_id.lstrip("/"), v.translation.x, v.translation.y, _yaw(v.rotation)))
+                tf.extend(_transforms(msg))
     except (AnyReaderError, OSError, ValueError, KeyError) as e:
         raise DatasetError(located(path, None, f"cannot read the bag ({type(e).__name__}: {e})")) from None
     direct = [x for x in tf if x[1] == frame and (base is None or x[2] == base) and x[2] != "odom"]
@@ -400,7 +384,7 @@ def read_bag_trajectory(path, frame: str = "map", base: str | None = None) -> tu
             if k < 0:
                 continue  # before the first correction
             out_t.append(x[0])
-            out_p.append(_compose(cp[k:k + 1], np.array(x[3:], float))[0])
+            out_p.append(se2_compose(cp[k], np.array(x[3:], float)))
         if out_t:
             return np.array(out_t), np.array(out_p)
     if direct:
