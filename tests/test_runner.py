@@ -119,7 +119,8 @@ def test_sigkill_then_resume_gives_exactly_the_full_set(tiny_suite, tmp_path):
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     deadline = time.time() + 120
     while time.time() < deadline:
-        n = len(list((out / "runs").glob("*/record.json"))) if (out / "runs").exists() else 0
+        # pathlib's "*" matches hidden names too: count finished run folders, not a writer's .tmp-* one
+        n = len([p for p in (out / "runs").glob("*/record.json") if not p.parent.name.startswith(".")]) if (out / "runs").exists() else 0
         if n >= 3:
             break
         time.sleep(0.05)
