@@ -446,7 +446,19 @@ def fig_sweep_deviation(doc, df, scene, num):
         ax.set_xlabel("particles N")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    doc.fig(fig, f"fig{num}_{scene}_sweep", f"Figure {num}: {scene}: trajectory deviation for N = 10 to 100 (mean and 95 % CI over seeds)")
+    doc.fig(fig, f"fig{num}_{scene}_sweep", f"Figure {num}: {scene}: trajectory deviation for {_n_range(d['N'])} "
+            "(mean and 95 % CI over seeds)")
+
+
+def _n_range(ns) -> str:
+    """The particle counts swept, as a caption says them: 'N = 10 to 100' or 'N = 10, 30, 50'."""
+    ns = sorted({int(n) for n in ns})
+    if len(ns) == 1:
+        return f"N = {ns[0]}"
+    steps = set(np.diff(ns).tolist())
+    if len(ns) > 3 and len(steps) <= 2:  # an even sweep, perhaps with one gap
+        return f"N = {ns[0]} to {ns[-1]}"
+    return "N = " + ", ".join(str(n) for n in ns)
 
 
 def _sweep(df, scene):
@@ -492,7 +504,8 @@ def fig_sweep_maps(doc, df, series, scene="scene_1", est="fastslam-pso", num=10)
         ax.set_xlabel("")
         ax.set_ylabel("")
         ax.tick_params(labelsize=6)
-    doc.fig(fig, f"fig{num}_{scene}_maps_by_N", f"Figure {num}: maps of {scene} built by {label(est)} for N = 10 to 100 (seed {int(seed)})")
+    doc.fig(fig, f"fig{num}_{scene}_maps_by_N", f"Figure {num}: maps of {scene} built by {label(est)} for {_n_range(d['N'])} "
+            f"(seed {int(seed)})")
 
 
 def fig_degeneration(doc, df, series, scenes):

@@ -81,9 +81,14 @@ def warm_up():
 
     from .simulate import simulate
 
+    def warn(what, e):  # a run's own errors are recorded by the run; here only say what it costs
+        print(f"warning: warm-up of {what} failed ({type(e).__name__}: {e}); its first run's time includes "
+              "compiling its kernels", file=sys.stderr)
+
     try:
         ds = simulate("scene_1", seed=0, sensor="sparse").truncated(4)
-    except Exception:
+    except Exception as e:  # noqa: BLE001 - a warm-up never stops a benchmark
+        warn("the kernels", e)
         return
     for name, params in (("fastslam", {"particles": 4}), ("fastslam-pso", {"particles": 4}), ("fastslam-de", {"particles": 4}),
                          ("fastslam[model=beam]", {"particles": 4, "model": "beam"}), ("fastslam-landmarks-pso", {"particles": 4}),
@@ -94,8 +99,8 @@ def warm_up():
             for f in ds.frames():
                 est.step(f)
             est.map()
-        except Exception:
-            pass
+        except Exception as e:  # noqa: BLE001 - a warm-up never stops a benchmark
+            warn(name, e)
 
 
 # ----------------------------------------------------------------------------- one run

@@ -171,7 +171,9 @@ def test_grid_fastslam_particle_maps_are_independent_after_resampling(low_noise_
     assert not np.array_equal(est.maps.logodds(0), maps[0])
     for p in range(1, 8):
         assert np.array_equal(est.maps.logodds(p), maps[p])
-    assert shared.any()  # resampled siblings share tiles until they write
+    # resampled siblings share tiles until they write: allocated ones, not only the blank tile 0
+    # that every unobserved tile points at
+    assert (shared & (est.maps.table[0] != 0)).any()
 
 
 def test_landmark_arrays_are_not_shared_after_resampling():

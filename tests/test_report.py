@@ -68,6 +68,8 @@ def test_report_renders_markdown_and_html_with_every_figure(rendered):
     for src in parser.imgs:
         assert src.startswith("data:image/png;base64,") and len(src) > 1000  # self-contained, no broken reference
     assert "Table 1" in md and "Claims of the paper" in md
+    # captions name the particle counts this suite swept, not the paper's
+    assert "for N = 5, 8" in md and "N = 10 to 100" not in md
 
 
 def test_numbers_in_the_tables_equal_the_results(rendered):

@@ -302,3 +302,18 @@ def test_duplicate_specs_are_merged_and_counted(tmp_path, capsys):
     assert len(s.runs) == 2 and len(unique) == 1 and dup == 1
     rc, _, err = run_cli(capsys, "run", p, "-o", tmp_path / "res", "--no-report", "-q")
     assert rc == 0 and "1 runs (1 duplicate merged)" in err
+
+
+def test_a_failing_warm_up_says_so_and_does_not_stop(monkeypatch, capsys):
+    import bench.runner as R
+    from algorithms import ESTIMATORS
+
+    def broken(name, **kw):
+        raise RuntimeError("kernel did not compile")
+
+    monkeypatch.setattr(R, "_WARM", False)
+    monkeypatch.setattr(ESTIMATORS, "create", broken)
+    R.warm_up()
+    err = capsys.readouterr().err
+    assert "warning: warm-up of fastslam failed (RuntimeError: kernel did not compile)" in err
+    assert err.count("warning: warm-up") == 6  # one line per estimator, and it went on to the next
