@@ -1,6 +1,7 @@
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -34,3 +35,12 @@ def run_cli(capsys, *argv):
     rc = main([str(a) for a in argv])
     out = capsys.readouterr()
     return rc, out.out, out.err
+
+
+def run_estimator(name, ds, seed=0, **params):
+    """Run a registered estimator over a dataset from a Generator seeded with ``seed``: (estimator, poses (T, 3))."""
+    from algorithms import ESTIMATORS
+
+    est = ESTIMATORS.create(name, **params)
+    est.reset(ds.setup(), np.random.default_rng(seed))
+    return est, np.array([est.step(f) for f in ds.frames()])

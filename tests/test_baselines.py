@@ -9,13 +9,10 @@ from algorithms.baselines import GrowingEKF, _H, _hx, _residual
 from algorithms.rasterise import rasterise
 from bench.scene import load_scene
 from bench.simulate import simulate
-from conftest import ROOT
+from conftest import ROOT, run_estimator
 
 
-def run(name, ds, seed=0, **params):
-    est = ESTIMATORS.create(name, **params)
-    est.reset(ds.setup(), np.random.default_rng(seed))
-    return est, np.array([est.step(f) for f in ds.frames()])
+run = run_estimator
 
 
 def test_dead_reckoning_is_exact_without_noise():
@@ -117,6 +114,7 @@ def small_step_scene(tmp_path_factory):
     return d / "small.toml"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("guess", [False, True])
 def test_kiss_icp_tracks_small_steps(small_step_scene, guess):
     ds = simulate(small_step_scene, seed=0, sensor="lidar-2d")

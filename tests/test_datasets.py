@@ -10,6 +10,7 @@ from bench.formats import read_map, read_tum, write_map, write_tum
 from bench.simulate import simulate
 
 
+@pytest.mark.slow
 def test_carmen_reader_counts_on_the_real_logs(shared_data):
     intel = read_carmen(shared_data / "real" / "intel.raw.log.gz")
     aces = read_carmen(shared_data / "real" / "aces.raw.log.gz")

@@ -11,13 +11,10 @@ from algorithms.optimisers import PSO, DifferentialEvolution
 from algorithms.tilemaps import TiledMaps
 from algorithms.types import MapSpec
 from bench.simulate import dataset_for, simulate
+from conftest import run_estimator
 
 
-def run(name, ds, seed=0, **params):
-    est = ESTIMATORS.create(name, **params)
-    est.reset(ds.setup(), np.random.default_rng(seed))
-    poses = np.array([est.step(f) for f in ds.frames()])
-    return est, poses
+run = run_estimator
 
 
 # ----------------------------------------------------------------------------- accuracy
@@ -29,6 +26,7 @@ def low_noise_scene_1():
 FINAL_BOUND = 0.5  # metres, after 52.6 m of travel; odometry ends about 2 to 5 m off
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["fastslam", "fastslam-pso", "fastslam-de"])
 def test_grid_fastslam_variants_beat_odometry_on_scene_1(low_noise_scene_1, name):
     ds = low_noise_scene_1

@@ -20,6 +20,7 @@ def aces_slice(shared_data):
     return read_carmen(shared_data / "real" / "aces.raw.log.gz").truncated(SLICE)
 
 
+@pytest.mark.slow
 def test_fastslam_closes_the_first_aces_loop_with_default_parameters(aces_slice):
     ds = aces_slice
     loops = ds.relations[(ds.relations[:, 1] - ds.relations[:, 0]) > 300]

@@ -53,6 +53,7 @@ class Refs(HTMLParser):
             self.imgs.append(dict(attrs).get("src", ""))
 
 
+@pytest.mark.slow
 def test_report_renders_markdown_and_html_with_every_figure(rendered):
     d, rep = rendered
     md = rep["markdown"].read_text()
@@ -72,6 +73,7 @@ def test_report_renders_markdown_and_html_with_every_figure(rendered):
     assert "for N = 5, 8" in md and "N = 10 to 100" not in md
 
 
+@pytest.mark.slow
 def test_numbers_in_the_tables_equal_the_results(rendered):
     d, rep = rendered
     df = load_results(d / "res")
@@ -94,6 +96,7 @@ def test_numbers_in_the_tables_equal_the_results(rendered):
     assert cells[4] == fmt_ci((pso / base.loc[pso.index]).to_numpy(), 2)
 
 
+@pytest.mark.slow
 def test_failed_runs_are_marked_not_dropped(rendered):
     d, rep = rendered
     md = rep["markdown"].read_text()
@@ -103,6 +106,7 @@ def test_failed_runs_are_marked_not_dropped(rendered):
     assert "class='failed'" in rep["html"].read_text()
 
 
+@pytest.mark.slow
 def test_report_regenerates_from_its_own_compact_results(rendered, tmp_path):
     d, rep = rendered
     again = render_report(rep["out"], tmp_path / "again", title="mini")
@@ -147,6 +151,7 @@ def rendered_real(tmp_path_factory):
     return d, render_report(d / "res", d / "report", title="real mini")
 
 
+@pytest.mark.slow
 def test_real_log_report_shows_relation_errors_per_seed_beside_gmapping(rendered_real):
     d, rep = rendered_real
     df = load_results(d / "res")
@@ -166,6 +171,7 @@ def test_real_log_report_shows_relation_errors_per_seed_beside_gmapping(rendered
     assert "Figure 1: the scenes" not in md  # no scene figures for a log
 
 
+@pytest.mark.slow
 def test_real_log_report_regenerates_from_its_compact_results(rendered_real, tmp_path):
     d, rep = rendered_real
     again = render_report(rep["out"], tmp_path / "again", title="real mini")
@@ -262,6 +268,7 @@ def test_a_noise_report_renders_the_curves_and_the_robustness_claims(tmp_path):
     assert "degrades less than FastSLAM as gaussian noise grows" in md and "rank-biserial" in md
 
 
+@pytest.mark.slow
 def test_colours_are_fixed_and_the_same_in_every_process():
     import subprocess
     import sys

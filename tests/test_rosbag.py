@@ -42,6 +42,7 @@ def test_aces_bag_reads_as_the_carmen_log_does(aces_pair):
     assert np.median(d) < 0.05 and d.max() < 0.4
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
 def test_ros2_copies_of_the_aces_bag_read_the_same(aces_pair, tmp_path, storage):
     from rosbags.convert import convert
@@ -165,6 +166,7 @@ def test_ground_truth_from_a_tum_file_by_timestamp(tmp_path):
         read_rosbag(bag, gt=far)
 
 
+@pytest.mark.slow
 def test_a_bag_in_a_suite_and_in_slam(aces_pair, tmp_path, capsys):
     bag, _, _ = aces_pair
     p = tmp_path / "s.toml"

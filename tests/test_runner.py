@@ -85,6 +85,7 @@ def test_run_writes_records_and_artefacts_and_resumes(tiny_suite, tmp_path):
     assert again["skipped_done"] == len(s.runs) and again["ok"] == 0
 
 
+@pytest.mark.slow
 def test_failing_estimator_is_recorded_and_the_suite_completes(tmp_path):
     from bench.runner import load_plugin
 
@@ -112,6 +113,7 @@ def test_time_limit_is_enforced(tmp_path):
     assert rec["status"] == "timeout" and "time limit" in rec["error"]
 
 
+@pytest.mark.slow
 def test_sigkill_then_resume_gives_exactly_the_full_set(tiny_suite, tmp_path):
     out = tmp_path / "res"
     cmd = [sys.executable, "-m", "bench.cli", "run", str(tiny_suite), "-o", str(out), "--no-report", "-q", "--jobs", "1"]
@@ -140,6 +142,7 @@ def test_sigkill_then_resume_gives_exactly_the_full_set(tiny_suite, tmp_path):
     assert not list((out / "runs").glob(".tmp-*/record.json"))
 
 
+@pytest.mark.slow
 def test_dask_path_gives_the_same_results_as_the_local_path(tiny_suite, tmp_path):
     from distributed import Client, LocalCluster
 
@@ -169,6 +172,7 @@ def test_skipped_runs_state_the_reason(tmp_path, shared_data):
     assert rec["status"] == "skipped" and "landmarks" in rec["error"]
 
 
+@pytest.mark.slow
 def test_real_log_scored_on_relations(shared_data):
     from bench.runner import execute
     from bench.suites import DataSpec, RunSpec
@@ -266,6 +270,7 @@ def test_retry_failed_reruns_exactly_the_failed_runs(flaky, tmp_path, monkeypatc
     assert len(df) == 2 and (df["status"] == "ok").all()
 
 
+@pytest.mark.slow
 def test_retry_failed_from_the_cli_says_how_many_done_runs_failed(flaky, tmp_path, capsys, monkeypatch):
     suite, plug = flaky
     out = tmp_path / "res"
@@ -291,6 +296,7 @@ def test_an_edited_plugin_makes_its_runs_new(flaky, tmp_path):
     assert again["skipped_done"] == 0 and again["ok"] == 2
 
 
+@pytest.mark.slow
 def test_duplicate_specs_are_merged_and_counted(tmp_path, capsys):
     from bench.runner import unique_specs
 
