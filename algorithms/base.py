@@ -3,7 +3,10 @@
 ``reset(setup, rng)`` once, then ``step(frame) -> pose`` per frame, then ``map()``. An estimator
 declares what it ``needs`` from a dataset (``scan``, ``landmarks``, ``odometry``); the harness
 skips, with a stated reason, a dataset that lacks it. After each step ``diagnostics`` holds that
-step's numbers (for particle filters: effective sample size, distinct particles, ...).
+step's numbers, under the keys of ``DIAGNOSTICS`` (any other key is kept in the run's
+``diagnostics.csv`` but not summarised). After the run ``summary()`` says what the harness needs to
+know about the estimator itself (its particle count, how it associates landmarks, its map's
+memory); the harness reads nothing else of an estimator's internals.
 """
 from __future__ import annotations
 
@@ -12,6 +15,28 @@ from dataclasses import dataclass
 import numpy as np
 
 from .types import Frame, MapSpec, Setup
+
+
+# the per-step diagnostics keys the harness understands (every one optional)
+DIAGNOSTICS = {
+    "updated": "bool: this frame was processed (a filter that gates its updates says False in between); "
+               "CPU time per processed scan counts the True ones (absent: every frame counts)",
+    "ess": "effective sample size 1 / sum w^2 before resampling",
+    "ess_frac": "ess / N",
+    "distinct": "distinct particles (parents) after this step",
+    "resampled": "bool: the particles were resampled",
+    "spread": "weighted RMS distance (m) of the particles from their mean",
+    "match_ok": "fraction of particles whose scan match succeeded",
+    "fit_before_mean": "a pose optimiser's mean fitness before its move",
+    "fit_after_mean": "... and after it (their difference is the run's fit_gain_mean)",
+    "fit_before_best": "the best fitness before the move",
+    "fit_after_best": "the best fitness after it",
+    "opt_evaluations": "fitness evaluations the optimiser spent",
+    "map_tiles": "map tiles in use over all particles",
+    "map_bytes": "bytes of map memory in use",
+    "t_filter": "wall seconds of the filter update (an estimator's own timing)",
+    "t_optimiser": "wall seconds of the optimiser's move",
+}
 
 
 @dataclass
@@ -52,6 +77,23 @@ class Estimator:
     def covariance(self) -> np.ndarray | None:
         """Pose covariance (3, 3) of the last step, where the estimator has one."""
         return None
+
+    def summary(self) -> dict:
+        """What the harness records about the estimator after a run, all keys optional:
+
+        - ``particles`` (int): the particle count of a particle filter (distinct particles are
+          reported as a fraction of it); absent for other estimators;
+        - ``association`` (str): how landmarks are associated, ``"id"`` (known ids, so the landmark
+          map is scored id by id) or another method (scored by nearest neighbour);
+        - ``map_bytes`` (int): memory of the estimator's map at the end of the run.
+
+        The default reads ``particles`` and ``association`` from the config where it has them."""
+        out = {}
+        for key in ("particles", "association"):
+            v = getattr(self.config, key, None)
+            if v is not None:
+                out[key] = v
+        return out
 
 
 def ancestral_path(hist_poses: list, hist_parent: list, last: int) -> np.ndarray:

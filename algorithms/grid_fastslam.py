@@ -329,6 +329,9 @@ class GridFastSLAM(Estimator):
     def map(self) -> MapEstimate:
         return MapEstimate(prob=self.maps.probability(self.best), spec=self.spec)
 
+    def summary(self) -> dict:
+        return {**super().summary(), "map_bytes": int(self.maps.bytes_in_use)}
+
 
 ESTIMATORS.add("fastslam-pso", GridFastSLAM, "grid FastSLAM with the paper's PSO move (w=0.5, c1=c2=1.5, 10 iterations) before the update", optimiser="pso")
 ESTIMATORS.add("fastslam-de", GridFastSLAM, "grid FastSLAM with a DE/rand/1/bin move (F=0.5, CR=0.9, 10 iterations) before the update", optimiser="de")

@@ -97,6 +97,21 @@ def _coerce(owner, key, value, hint):
     return value
 
 
+def _same_definition(a: type, b: type) -> bool:
+    """Whether two distinct classes are one definition loaded twice (a plugin file loaded by path and
+    then imported as a module): same name, same source file and line. Adding one class object twice
+    stays an error."""
+    import inspect
+
+    if a is b:
+        return False
+    try:
+        return (a.__qualname__ == b.__qualname__ and inspect.getsourcefile(a) == inspect.getsourcefile(b)
+                and inspect.getsourcelines(a)[1] == inspect.getsourcelines(b)[1])
+    except (OSError, TypeError):
+        return False
+
+
 class Registry:
     def __init__(self, kind: str, group: str):
         self.kind = kind
@@ -105,6 +120,8 @@ class Registry:
         self._plugins_loaded = False
 
     def add(self, name: str, cls: type, description: str, **overrides) -> Entry:
+        if name in self._entries and _same_definition(self._entries[name].cls, cls) and self._entries[name].overrides == overrides:
+            del self._entries[name]  # the same plugin file loaded again (by path, then imported as a module)
         if name in self._entries:
             raise RegistryError(f"{self.kind} {name!r} is already registered (by {self._entries[name].cls.__qualname__})")
         if not description or "\n" in description:

@@ -227,6 +227,7 @@ def _execute(spec, rec, payload, t_start):
     if ds.relations is not None and len(ds.relations):
         rec.update(M.relation_error(final, ds.relations))
     own = est.map()
+    about = est.summary()
     if ds.has_scans:
         usable = max(float(dict(spec.params).get("usable_range", 0) or 0), 0.0)
         usable = usable or (min(ds.lidar.max_range, 20.0) if ds.recorded else 0.0)
@@ -240,12 +241,12 @@ def _execute(spec, rec, payload, t_start):
         if ds.occ is not None and own.spec == ds.map_spec:
             rec["iou_own"] = M.map_iou(own.prob, ds.occ)
     if own is not None and own.landmarks is not None and ds.landmarks is not None and len(ds.landmarks):
-        by_id = getattr(est.config, "association", "id") == "id"
+        by_id = about.get("association", "id") == "id"
         lm = M.landmark_rmse(own.landmarks, ds.landmarks, by_id=by_id)
         rec["landmark_rmse"] = lm.stats["rmse"]
         rec["landmarks_mapped"] = lm.info.get("mapped", 0)
     ess = [d.get("ess_frac", np.nan) for d in diag_rows]
-    n_part = getattr(est.config, "particles", None)
+    n_part = about.get("particles")
     if n_part:
         distinct = [d.get("distinct", np.nan) / n_part for d in diag_rows]
         rec.update(M.filter_health(ess, distinct, [d.get("resampled", False) for d in diag_rows]))
@@ -254,9 +255,8 @@ def _execute(spec, rec, payload, t_start):
             rec["fit_gain_mean"] = float(np.mean(gains))
         spread = [d.get("spread", np.nan) for d in diag_rows]
         rec["spread_mean"] = float(np.nanmean(spread)) if np.isfinite(spread).any() else float("nan")
-    mb = getattr(getattr(est, "maps", None), "bytes_in_use", None)
-    if mb is not None:
-        rec["map_mb"] = mb / 1e6
+    if about.get("map_bytes") is not None:
+        rec["map_mb"] = about["map_bytes"] / 1e6
 
 
 # ----------------------------------------------------------------------------- storage

@@ -394,3 +394,14 @@ def test_proposal_draw_and_weight_gain_follow_the_sensor_precision(sensor, mode,
     assert est.at_mode == (not mode) and est.weight_gain == 0.5
     with pytest.raises(ValueError, match="proposal_draw"):
         ESTIMATORS.create("fastslam", proposal_draw="median")
+
+
+def test_a_plugin_loaded_by_path_and_then_imported_registers_once():
+    from bench.runner import load_plugin
+
+    from conftest import ROOT
+
+    load_plugin(str(ROOT / "examples" / "random_search.py"))
+    import examples.random_search  # noqa: F401  # the same file again, as a module: no clash
+
+    assert "random-search" in OPTIMISERS.names()
