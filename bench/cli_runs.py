@@ -10,6 +10,7 @@ import numpy as np
 from tabulate import tabulate
 
 from .errors import BenchError, ConfigError, check_writable
+from .schema import header
 
 
 def _plugins(args):
@@ -129,18 +130,11 @@ def _spec_for(args):
                    seed=args.seed, time_limit=args.time_limit or 0.0)
 
 
-METRIC_COLUMNS = [
-    ("ate_rmse", "ATE RMSE (m)"), ("ate_se2_rmse", "ATE RMSE, SE(2)-aligned (m)"), ("ate_max", "ATE max (m)"),
-    ("final_error", "final position error (m)"), ("odom_final_error", "odometry final error (m)"),
-    ("rpe_trans_rmse", "RPE translation, 1 frame (m)"), ("rpe_rot_rmse", "RPE rotation, 1 frame (deg)"),
-    ("iou", "map IoU"), ("iou_tol1", "map IoU, 1-cell tolerance"), ("iou_own", "own-map IoU"),
-    ("landmark_rmse", "landmark RMSE (m)"), ("nees_mean", "mean NEES"),
-    ("rel_trans_mean", "relation error, translation mean (m)"), ("rel_trans_std", "relation error, translation std (m)"),
-    ("rel_rot_mean", "relation error, rotation mean (deg)"), ("rel_rot_std", "relation error, rotation std (deg)"),
-    ("ess_frac_mean", "mean N_eff / N"), ("distinct_frac_mean", "mean distinct particles / N"),
-    ("resample_rate", "resampling rate"), ("mapping_s", "mapping time (s)"), ("step_median_ms", "step median (ms)"),
-    ("step_max_ms", "step max (ms)"), ("peak_rss_mb", "peak memory (MB, process)"), ("map_mb", "particle maps (MB)"),
-]
+# the metrics a single run prints, from the result schema (label and unit in one place)
+SLAM_PRINTS = ("ate_rmse", "ate_se2_rmse", "ate_max", "final_error", "odom_final_error", "rpe_trans_rmse", "rpe_rot_rmse",
+               "iou", "iou_tol1", "iou_own", "landmark_rmse", "nees_mean", "rel_trans_mean", "rel_trans_std", "rel_rot_mean",
+               "rel_rot_std", "ess_frac_mean", "distinct_frac_mean", "resample_rate", "mapping_s", "cpu_ms_per_scan",
+               "step_median_ms", "step_max_ms", "peak_rss_mb", "map_mb")
 
 
 def cmd_slam(args):
@@ -162,7 +156,7 @@ def cmd_slam(args):
     if args.json:
         print(json.dumps({k: v for k, v in rec.items()}, indent=2, default=str))
     else:
-        rows = [[label, f"{rec[k]:.4g}" if isinstance(rec.get(k), float) else rec.get(k)] for k, label in METRIC_COLUMNS
+        rows = [[header(k), f"{rec[k]:.4g}" if isinstance(rec.get(k), float) else rec.get(k)] for k in SLAM_PRINTS
                 if rec.get(k) is not None and not (isinstance(rec.get(k), float) and math.isnan(rec[k]))]
         print(tabulate([["run", rec["run"]], ["dataset", rec["dataset"]], ["frames", rec.get("frames")],
                         ["status", rec["status"]]] + rows, tablefmt="plain"))

@@ -25,6 +25,7 @@ from scipy import stats  # noqa: E402
 from tabulate import tabulate  # noqa: E402
 
 from .errors import BenchError, ConfigError  # noqa: E402
+from .schema import short_header  # noqa: E402
 
 FASTSLAM_VARIANTS = ["fastslam", "fastslam-pso", "fastslam-de"]
 CORRECTED = "fastslam-pso-cw"  # the paper's move with the weights corrected for it
@@ -643,6 +644,12 @@ def _time_col(df) -> str:
 
 
 # ----------------------------------------------------------------------------- tables
+# the columns of the main accuracy table and of the noise table (headers from bench.schema)
+ACCURACY_COLUMNS = ("ate_rmse", "rpe_trans_rmse", "rpe_rot_rmse", "iou", "iou_tol1", "landmark_rmse", "rel_trans_mean",
+                    "rel_rot_mean")
+NOISE_COLUMNS = ("ate_rmse", "rpe_trans_rmse", "iou", "ess_frac_mean", "nees_mean")
+
+
 def accuracy_table(df) -> pd.DataFrame:
     ok = df[df["status"] == "ok"]
     if "experiment" in ok and "main" in set(ok["experiment"]):
@@ -650,11 +657,9 @@ def accuracy_table(df) -> pd.DataFrame:
     rows = []
     for (ds, run), g in ok.groupby(["dataset", "run"], sort=True):
         row = {"dataset": ds, "run": run, "seeds": int(g["seed"].nunique())}
-        for col, name in (("ate_rmse", "ATE RMSE (m)"), ("rpe_trans_rmse", "RPE trans (m)"), ("rpe_rot_rmse", "RPE rot (deg)"),
-                          ("iou", "map IoU"), ("iou_tol1", "IoU, 1-cell tol."), ("landmark_rmse", "landmark RMSE (m)"),
-                          ("rel_trans_mean", "relation err. (m)"), ("rel_rot_mean", "relation err. (deg)")):
+        for col in ACCURACY_COLUMNS:
             if col in g and pd.to_numeric(g[col], errors="coerce").notna().any():
-                row[name] = fmt_ci(g[col])
+                row[short_header(col)] = fmt_ci(g[col])
         rows.append(row)
     t = pd.DataFrame(rows).fillna("-")
     return t
@@ -1154,10 +1159,9 @@ def render_report(results, out=None, title=None, suite_description: str = "") ->
             for key, g in ok.groupby(keys, dropna=False):
                 row = dict(zip(keys, key if isinstance(key, tuple) else (key,)))
                 row["seeds"] = g["seed"].nunique()
-                for col, name in (("ate_rmse", "ATE RMSE (m)"), ("rpe_trans_rmse", "RPE trans (m)"), ("iou", "map IoU"),
-                                  ("ess_frac_mean", "N_eff / N"), ("nees_mean", "mean NEES")):
+                for col in NOISE_COLUMNS:
                     if col in g and pd.to_numeric(g[col], errors="coerce").notna().any():
-                        row[name] = fmt_ci(g[col])
+                        row[short_header(col)] = fmt_ci(g[col])
                 rows.append(row)
             doc.table(pd.DataFrame(rows).fillna("-"))
 

@@ -28,7 +28,8 @@ from . import PROJECT_ROOT
 from .errors import BenchError, ConfigError
 
 _CODE_FILES = ("algorithms", "bench/simulate.py", "bench/scene.py", "bench/sensors.py", "bench/dataset.py",
-               "bench/carmen.py", "bench/rosbag.py", "bench/metrics.py", "bench/runner.py", "bench/sources.py", "scenes")
+               "bench/carmen.py", "bench/rosbag.py", "bench/metrics.py", "bench/scoring.py", "bench/schema.py", "bench/runner.py",
+               "bench/sources.py", "scenes")
 
 
 @functools.lru_cache(maxsize=1)
@@ -150,9 +151,9 @@ def execute(spec, threads: int | None = None, plugins: tuple = ()) -> dict:
 
 def _execute(spec, rec, payload, t_start):
     from algorithms import ESTIMATORS
-    from algorithms.rasterise import rasterise
 
-    from . import metrics as M
+    from .schema import check_record
+    from .scoring import RunOutput, score
 
     ds = open_run_dataset(spec)
     rec["dataset_name"] = ds.name
@@ -205,58 +206,11 @@ def _execute(spec, rec, payload, t_start):
     payload["final"] = final
     payload["diagnostics"] = diag_rows
     if ds.has_ground_truth:
-        gt = ds.gt
-        payload["gt"] = gt
-        for how in ("none", "se2"):
-            a = M.ate(gt, final, alignment=how)
-            sfx = "" if how == "none" else "_se2"
-            for s in ("rmse", "mean", "median", "max"):
-                rec[f"ate{sfx}_{s}"] = a.stats[s]
-        rec["ate_online_rmse"] = M.ate(gt, online, alignment="none").stats["rmse"]
-        rec["final_error"] = float(np.hypot(*(final[-1, :2] - gt[-1, :2])))
-        rec["odom_final_error"] = float(np.hypot(*(ds.odom[-1, :2] - gt[-1, :2])))
-        rt = M.rpe(gt, final, 1, "frames", "translation")
-        rr = M.rpe(gt, final, 1, "frames", "rotation")
-        rec["rpe_trans_rmse"] = rt.stats["rmse"]
-        rec["rpe_rot_rmse"] = rr.stats["rmse"]
-        rm = M.rpe(gt, final, 1.0, "m", "translation")
-        rec["rpe_trans_1m_rmse"] = rm.stats["rmse"]
-        if any(c is not None for c in covs):
-            n = M.nees(gt, online, covs)
-            rec["nees_mean"] = n.stats["mean"]
-    if ds.relations is not None and len(ds.relations):
-        rec.update(M.relation_error(final, ds.relations))
-    own = est.map()
-    about = est.summary()
-    if ds.has_scans:
-        usable = max(float(dict(spec.params).get("usable_range", 0) or 0), 0.0)
-        usable = usable or (min(ds.lidar.max_range, 20.0) if ds.recorded else 0.0)
-        prob = rasterise(final, ds.ranges, ds.lidar, ds.map_spec, usable_range=usable)
-        payload["map"] = (prob, ds.map_spec)
-        if ds.occ is not None:
-            rec["iou"] = M.map_iou(prob, ds.occ)
-            rec["iou_tol1"] = M.map_iou(prob, ds.occ, tolerance=1)
-    if own is not None and own.prob is not None:
-        payload["own_map"] = (own.prob, own.spec)
-        if ds.occ is not None and own.spec == ds.map_spec:
-            rec["iou_own"] = M.map_iou(own.prob, ds.occ)
-    if own is not None and own.landmarks is not None and ds.landmarks is not None and len(ds.landmarks):
-        by_id = about.get("association", "id") == "id"
-        lm = M.landmark_rmse(own.landmarks, ds.landmarks, by_id=by_id)
-        rec["landmark_rmse"] = lm.stats["rmse"]
-        rec["landmarks_mapped"] = lm.info.get("mapped", 0)
-    ess = [d.get("ess_frac", np.nan) for d in diag_rows]
-    n_part = about.get("particles")
-    if n_part:
-        distinct = [d.get("distinct", np.nan) / n_part for d in diag_rows]
-        rec.update(M.filter_health(ess, distinct, [d.get("resampled", False) for d in diag_rows]))
-        gains = [d["fit_after_mean"] - d["fit_before_mean"] for d in diag_rows if "fit_after_mean" in d]
-        if gains:
-            rec["fit_gain_mean"] = float(np.mean(gains))
-        spread = [d.get("spread", np.nan) for d in diag_rows]
-        rec["spread_mean"] = float(np.nanmean(spread)) if np.isfinite(spread).any() else float("nan")
-    if about.get("map_bytes") is not None:
-        rec["map_mb"] = about["map_bytes"] / 1e6
+        payload["gt"] = ds.gt
+    out = RunOutput(spec, ds, final, online, covs, diag_rows, own_map=est.map(), about=est.summary())
+    rec.update(score(out))
+    payload.update(out.artefacts)
+    check_record(rec)
 
 
 # ----------------------------------------------------------------------------- storage

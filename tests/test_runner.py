@@ -323,3 +323,17 @@ def test_a_failing_warm_up_says_so_and_does_not_stop(monkeypatch, capsys):
     err = capsys.readouterr().err
     assert "warning: warm-up of fastslam failed (RuntimeError: kernel did not compile)" in err
     assert err.count("warning: warm-up") == 6  # one line per estimator, and it went on to the next
+
+
+def test_every_record_key_has_a_row_in_the_result_schema(tmp_path):
+    from bench.runner import execute
+    from bench.schema import check_record, column, header
+    from bench.suites import DataSpec, RunSpec
+
+    spec = RunSpec("t", "t", "fastslam", (("particles", 4),), DataSpec("scene", "scene_1", "sparse", max_frames=10), 0)
+    rec = execute(spec)["record"]
+    assert rec["status"] == "ok", rec["error"]
+    check_record(rec)
+    assert header("ate_rmse") == "ATE RMSE (m)" and column("p_particles").label == "parameter particles"
+    with pytest.raises(KeyError, match="without a row in bench.schema.COLUMNS: my_new_metric"):
+        check_record({**rec, "my_new_metric": 1.0})
