@@ -21,6 +21,17 @@ from algorithms.types import LidarSpec, MapSpec
 from .dataset import Dataset
 from .errors import DatasetError, located
 
+LOG_SUFFIXES = (".log", ".clf", ".carmen")
+
+
+def is_log(path) -> bool:
+    """A CARMEN log by its name: .log, .clf or .carmen, optionally gzipped."""
+    name = Path(path).name.lower()
+    if name.endswith(".gz"):
+        name = name[:-3]
+    return name.endswith(LOG_SUFFIXES)
+
+
 LASER_TAGS = ("FLASER", "ROBOTLASER1", "RAWLASER1", "RAWLASER2", "RAWLASER3", "RAWLASER4")
 
 

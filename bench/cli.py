@@ -56,8 +56,17 @@ def cmd_simulate(args):
           f"(scene {ds.meta['scene']}, sensor {ds.meta['sensor']}, noise {ds.meta['noise']}, seed {args.seed})")
 
 
+def _load_plugins(args):
+    from .runner import load_plugin
+
+    for p in getattr(args, "plugin", None) or []:
+        load_plugin(p)
+
+
 def cmd_info(args):
     from .sources import open_dataset
+
+    _load_plugins(args)
 
     ds = open_dataset(args.dataset, seed=args.seed, sensor=args.sensor, noise=args.noise, **_bag_kwargs(args))
     s = ds.summary()
@@ -78,6 +87,8 @@ def cmd_export(args):
     from .carmen import write_carmen
     from .formats import write_map, write_tum
     from .sources import open_dataset
+
+    _load_plugins(args)
 
     out = Path(args.output)
     if args.format == "rosbag2":
@@ -119,6 +130,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     def data_opts(sp):
         bag_opts(sp)
+        sp.add_argument("--plugin", action="append", help="a .py file or module that registers more (a dataset reader, ...)")
         sp.add_argument("--seed", type=int, default=0, help="simulation seed (default 0)")
         sp.add_argument("--sensor", default=None, help="sensor profile (default: the scene's; see 'fastslam-bench sensors')")
         sp.add_argument("--noise", default=None, help="noise model NAME[:LEVEL]: none, gaussian, student-t, outliers, dropouts (default gaussian:1)")

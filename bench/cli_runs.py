@@ -88,7 +88,6 @@ def _check_estimator(name, params):
 
 
 def _spec_for(args):
-    from .sources import is_log
     from .suites import DataSpec, RunSpec, parse_estimator
 
     _check_counts(args)
@@ -107,16 +106,20 @@ def _spec_for(args):
 
     check_dataset_ref(ref)
     p = Path(ref)
-    from .rosbag import is_bag
-
-    kind = "file" if p.suffix == ".npz" else ("log" if is_log(p) or is_bag(p) else "scene")
     from .cli import _bag_kwargs
+    from .readers import reader_for
+    from .sources import dataset_kind
 
+    kind = dataset_kind(p)
     opts = _bag_kwargs(args)
-    if opts and kind != "log":
-        raise ConfigError(f"{ref}: --scan-topic, --odom-topic and --gt apply to ROS bags")
-    if "gt" in opts:
-        opts["gt"] = str(Path(opts["gt"]).resolve())
+    reader = reader_for(p)
+    bad = [k for k in opts if reader is None or k not in reader.options]
+    if bad:
+        flags = ", ".join("--" + k.replace("_", "-") for k in bad)
+        raise ConfigError(f"{ref}: {flags} do not apply to {reader.description if reader else 'a simulated scene'}")
+    for k in (reader.path_options if reader else ()):
+        if k in opts:
+            opts[k] = str(Path(opts[k]).resolve())
     ds = DataSpec(kind=kind, ref=str(p.resolve()) if kind != "scene" else ref, sensor=args.sensor, noise=args.noise,
                   odom_noise=args.odom_noise, max_frames=args.max_frames, resolution=args.resolution,
                   options=tuple(sorted(opts.items())))

@@ -28,7 +28,8 @@ from . import PROJECT_ROOT
 from .errors import BenchError, ConfigError
 
 _CODE_FILES = ("algorithms", "bench/simulate.py", "bench/scene.py", "bench/sensors.py", "bench/dataset.py",
-               "bench/carmen.py", "bench/rosbag.py", "bench/metrics.py", "bench/scoring.py", "bench/schema.py", "bench/runner.py",
+               "bench/carmen.py", "bench/rosbag.py", "bench/metrics.py", "bench/scoring.py", "bench/schema.py", "bench/readers.py",
+               "bench/runner.py",
                "bench/sources.py", "scenes")
 
 

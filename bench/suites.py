@@ -22,9 +22,19 @@ from .scene import is_scene_ref
 from .sensors import NoiseModel
 
 TOP_KEYS = {"name", "description", "seeds", "time_limit", "defaults", "experiment"}
-EXP_KEYS = {"name", "scenes", "logs", "datasets", "estimators", "params", "seeds", "sensor", "noise", "odom_noise",
-            "max_frames", "time_limit", "resolution", "description", "scan_topic", "odom_topic", "gt"}
-DEFAULT_KEYS = EXP_KEYS - {"name", "scenes", "logs", "datasets", "estimators", "description"}
+# an experiment's keys, besides the options of the dataset readers (bench.readers: a bag's scan_topic, ...)
+BASE_EXP_KEYS = {"name", "scenes", "logs", "datasets", "estimators", "params", "seeds", "sensor", "noise", "odom_noise",
+                 "max_frames", "time_limit", "resolution", "description"}
+
+
+def exp_keys() -> set[str]:
+    from .readers import reader_options
+
+    return BASE_EXP_KEYS | reader_options()
+
+
+def default_keys() -> set[str]:
+    return exp_keys() - {"name", "scenes", "logs", "datasets", "estimators", "description"}
 
 
 def suites_dir() -> Path:
@@ -161,8 +171,8 @@ def load_suite(name_or_path) -> Suite:
     if not isinstance(defaults, dict):
         raise ConfigError(located(path, "defaults", "expected a table"))
     for k in defaults:
-        if k not in DEFAULT_KEYS:
-            raise ConfigError(located(path, f"defaults.{k}", f"unknown key (allowed: {', '.join(sorted(DEFAULT_KEYS))})"))
+        if k not in default_keys():
+            raise ConfigError(located(path, f"defaults.{k}", f"unknown key (allowed: {', '.join(sorted(default_keys()))})"))
     top_seeds = data.get("seeds", [0])
     top_limit = data.get("time_limit", 0)
     name = data.get("name", path.stem)
@@ -172,8 +182,8 @@ def load_suite(name_or_path) -> Suite:
         if not isinstance(exp, dict):
             raise ConfigError(located(path, where, "expected a table"))
         for k in exp:
-            if k not in EXP_KEYS:
-                raise ConfigError(located(path, f"{where}.{k}", f"unknown key (allowed: {', '.join(sorted(EXP_KEYS))})"))
+            if k not in exp_keys():
+                raise ConfigError(located(path, f"{where}.{k}", f"unknown key (allowed: {', '.join(sorted(exp_keys()))})"))
         e = {**defaults, **exp}
         if "params" in defaults and "params" in exp:
             e["params"] = {**defaults["params"], **exp["params"]}
@@ -194,9 +204,10 @@ def _expand(path, where, suite_name, e, top_seeds, top_limit):
                 p = Path(ref)
                 if not p.is_absolute():
                     p = (path.parent / p).resolve() if (path.parent / p).exists() else (PROJECT_ROOT / p).resolve()
-                from .rosbag import is_bag
+                from .readers import reader_for
 
-                if not p.is_file() and not (p.is_dir() and is_bag(p)):
+                r = reader_for(p)
+                if not p.is_file() and not (p.is_dir() and r is not None and r.folder):
                     raise ConfigError(located(path, f"{where}.{key}", f"{ref!r}: {'is a folder' if p.is_dir() else 'no such file'}"
                                               f" ({p})"))
                 ref = str(p)
@@ -236,13 +247,16 @@ def _expand(path, where, suite_name, e, top_seeds, top_limit):
         raise ConfigError(located(path, f"{where}.time_limit", f"expected seconds >= 0 (0: no limit), got {limit!r}"))
     limit = float(limit)
     res = float(e.get("resolution", 0.05))
-    bag_opts = {}
-    for k in ("scan_topic", "odom_topic", "gt"):
+    from .readers import READERS, reader_options
+
+    path_opts = {o for r in READERS for o in r.path_options}
+    bag_opts = {}  # options passed through to the readers of this experiment's logs
+    for k in sorted(reader_options()):
         if k in e:
             if not isinstance(e[k], str):
                 raise ConfigError(located(path, f"{where}.{k}", f"expected a string, got {e[k]!r}"))
             v = e[k]
-            if k == "gt" and not Path(v).is_absolute():
+            if k in path_opts and not Path(v).is_absolute():
                 v = str((path.parent / v).resolve())
             bag_opts[k] = v
     used = set()

@@ -145,3 +145,34 @@ def test_carmen_bad_lines(tmp_path):
     g.write_bytes(gzip.compress(b"FLASER 2 1.0 2.0 0 0 0 0 0 0 2.0 h 2.0\n" * 100)[:-20])
     with pytest.raises(DatasetError, match="trunc.log.gz"):
         read_carmen(g)
+
+
+def test_a_new_format_is_one_registered_reader(tmp_path, capsys):
+    """A plugin that registers a reader serves info, slam and suites; nothing else changes."""
+    import json
+
+    from bench.readers import READERS
+    from bench.simulate import dataset_for
+    from conftest import ROOT, run_cli
+
+    plugin = ROOT / "tests" / "plugins" / "npzlog_reader.py"
+    log = tmp_path / "robot.npzlog"
+    dataset_for("scene_1", seed=0, sensor="sparse").truncated(20).save(tmp_path / "robot.npz").rename(log)
+    if not any(r.name == "npzlog" for r in READERS):  # before the plugin: a one-line error naming the formats
+        rc, out, err = run_cli(capsys, "info", log)
+        assert rc == 2 and "cannot tell the format" in err and "CARMEN log" in err and len(err.strip().splitlines()) == 1
+    rc, out, err = run_cli(capsys, "info", log, "--plugin", plugin, "--json")
+    assert rc == 0, err
+    assert json.loads(out)["frames"] == 20
+    suite = tmp_path / "s.toml"
+    suite.write_text(f'name = "s"\nseeds = [0]\n[[experiment]]\nname = "e"\nlogs = ["{log}"]\nrobot = "r2"\n'
+                     'estimators = ["odometry"]\n')
+    rc, out, err = run_cli(capsys, "run", suite, "-o", tmp_path / "res", "--no-report", "-q", "--plugin", plugin)
+    assert rc == 0, err
+    from bench.runner import load_results
+
+    df = load_results(tmp_path / "res")
+    assert list(df["status"]) == ["ok"] and list(df["dataset_kind"]) == ["log"] and list(df["frames"]) == [20]
+    # an option the reader does not take is refused in one line
+    rc, out, err = run_cli(capsys, "info", log, "--scan-topic", "/scan")
+    assert rc == 2 and "--scan-topic do not apply to a test log (.npzlog)" in err
