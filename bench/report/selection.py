@@ -1,0 +1,77 @@
+"""Which runs a figure or table shows (a scene, an estimator, the sweep, the real logs)."""
+from __future__ import annotations
+
+import pandas as pd
+
+from .style import FASTSLAM_VARIANTS, REAL_ESTIMATORS
+
+
+# ----------------------------------------------------------------------------- figures
+def _scene_of(name):
+    from ..scene import is_scene_ref, load_scene
+
+    try:
+        return load_scene(name) if is_scene_ref(name) else None
+    except Exception:
+        return None
+
+
+def _pick(df, scene, est, experiment="main", seed=None):
+    d = df[(df["dataset"] == scene) & (df["estimator"] == est) & (df["status"] == "ok")]
+    if "experiment" in d and experiment in set(d["experiment"]):
+        d = d[d["experiment"] == experiment]
+    if "noise" in d and d["noise"].notna().any():
+        pref = d[d["noise"].isin(["gaussian:1", None]) | d["noise"].isna()]
+        d = pref if len(pref) else d
+    if d.empty:
+        return None
+    seed = d["seed"].min() if seed is None else seed
+    d = d[d["seed"] == seed]
+    return d.iloc[0] if len(d) else None
+
+
+def _n(r):
+    v = r.get("p_particles", None)
+    try:
+        return int(v)
+    except (TypeError, ValueError):
+        return "?"
+
+
+def _sweep(df, scene):
+    d = df[(df["dataset"] == scene) & df["estimator"].isin(FASTSLAM_VARIANTS) & (df["status"] == "ok")].copy()
+    if "p_particles" not in d or d.empty:
+        return None
+    if "noise" in d and d["noise"].notna().any():
+        d = d[d["noise"].isna() | (d["noise"] == "gaussian:1")]
+    d["N"] = pd.to_numeric(d["p_particles"], errors="coerce")
+    d = d[d["N"].notna()]
+    if d["N"].nunique() < 2:
+        return None
+    return d
+
+
+def _time_col(df) -> str:
+    """CPU time where every run recorded it (it does not grow when other work shares the machine), else wall time."""
+    if "cpu_s" in df and len(df) and pd.to_numeric(df["cpu_s"], errors="coerce").notna().all():
+        return "cpu_s"
+    return "mapping_s"
+
+
+def _real_logs(df) -> list[str]:
+    """Datasets scored on relations (recorded logs), in a stable order."""
+    if "rel_trans_mean" not in df:
+        return []
+    ok = df[(df["status"] == "ok") & pd.to_numeric(df["rel_trans_mean"], errors="coerce").notna()]
+    return sorted(ok["dataset"].unique())
+
+
+def real_map_runs(df) -> set[str]:
+    """The runs whose maps the real-log figure draws: the first seed of each estimator per log."""
+    wanted = set()
+    for ds in _real_logs(df):
+        for e in REAL_ESTIMATORS:
+            r = _pick(df, ds, e)
+            if r is not None:
+                wanted.add(str(r["run_id"]))
+    return wanted
