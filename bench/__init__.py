@@ -11,5 +11,20 @@ from pathlib import Path
 
 __version__ = "0.1.0"
 
-#: Root of the source checkout (scenes/, datasets/, reports/ live beside the packages).
-PROJECT_ROOT = Path(__file__).resolve().parents[1]
+#: The folder holding the ``bench`` and ``algorithms`` packages: a checkout's root, or site-packages.
+PACKAGES_ROOT = Path(__file__).resolve().parents[1]
+#: The built-in scenes and suites, shipped inside the package (so an installed copy has them).
+BUILTIN = Path(__file__).resolve().parent / "builtin"
+#: The source checkout when running from one (reports/, datasets/ beside the packages), else None.
+PROJECT_ROOT = PACKAGES_ROOT if (PACKAGES_ROOT / "pyproject.toml").exists() else None
+
+
+def user_cache() -> Path:
+    """Where simulated datasets are cached: ``$FASTSLAM_BENCH_CACHE``, a checkout's datasets/cache, or
+    the user's cache folder (``$XDG_CACHE_HOME/fastslam-bench``) for an installed copy."""
+    env = _os.environ.get("FASTSLAM_BENCH_CACHE")
+    if env:
+        return Path(env)
+    if PROJECT_ROOT is not None:
+        return PROJECT_ROOT / "datasets" / "cache"
+    return Path(_os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "fastslam-bench"

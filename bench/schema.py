@@ -4,7 +4,7 @@ A run's record (``record.json``, one row of ``results.csv``) is a flat mapping w
 ``key`` of a row of ``COLUMNS`` or ``p_<parameter>`` (an estimator parameter the spec set). The
 runner refuses to write any other key (``check_record``), and the CLI and the report take their
 labels, units and the direction that is better from here, so a new metric is one function in
-``bench.scoring`` and one row below.
+``bench.score.scoring`` and one row below.
 
 ``better``: ``"lower"`` or ``"higher"`` for a metric, ``""`` for an identity or bookkeeping column.
 """

@@ -7,8 +7,8 @@ from scipy.stats import chi2
 from algorithms import ESTIMATORS
 from algorithms.baselines import GrowingEKF, _H, _hx, _residual
 from algorithms.rasterise import rasterise
-from bench.scene import load_scene
-from bench.simulate import simulate
+from bench.data.scene import load_scene
+from bench.data.simulate import simulate
 from conftest import ROOT, run_estimator
 
 
@@ -109,7 +109,7 @@ waypoints = [[21.5, 3.5], [21.5, 21.5]]
 @pytest.fixture(scope="module")
 def small_step_scene(tmp_path_factory):
     d = tmp_path_factory.mktemp("small")
-    (d / "scene_3.png").write_bytes((ROOT / "scenes" / "scene_3.png").read_bytes())
+    (d / "scene_3.png").write_bytes((ROOT / "bench" / "builtin" / "scenes" / "scene_3.png").read_bytes())
     (d / "small.toml").write_text(SMALL_STEPS)
     return d / "small.toml"
 

@@ -3,11 +3,11 @@ import gzip
 import numpy as np
 import pytest
 
-from bench.carmen import read_carmen, read_relations, relations_to_frames, write_carmen
-from bench.dataset import Dataset
+from bench.data.carmen import read_carmen, read_relations, relations_to_frames, write_carmen
+from bench.data.dataset import Dataset
 from bench.errors import DatasetError
-from bench.formats import read_map, read_tum, write_map, write_tum
-from bench.simulate import simulate
+from bench.data.formats import read_map, read_tum, write_map, write_tum
+from bench.data.simulate import simulate
 
 
 @pytest.mark.slow
@@ -151,8 +151,8 @@ def test_a_new_format_is_one_registered_reader(tmp_path, capsys):
     """A plugin that registers a reader serves info, slam and suites; nothing else changes."""
     import json
 
-    from bench.readers import READERS
-    from bench.simulate import dataset_for
+    from bench.data.readers import READERS
+    from bench.data.simulate import dataset_for
     from conftest import ROOT, run_cli
 
     plugin = ROOT / "tests" / "plugins" / "npzlog_reader.py"
@@ -169,7 +169,7 @@ def test_a_new_format_is_one_registered_reader(tmp_path, capsys):
                      'estimators = ["odometry"]\n')
     rc, out, err = run_cli(capsys, "run", suite, "-o", tmp_path / "res", "--no-report", "-q", "--plugin", plugin)
     assert rc == 0, err
-    from bench.runner import load_results
+    from bench.run import load_results
 
     df = load_results(tmp_path / "res")
     assert list(df["status"]) == ["ok"] and list(df["dataset_kind"]) == ["log"] and list(df["frames"]) == [20]

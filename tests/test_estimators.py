@@ -10,7 +10,7 @@ from algorithms.kernels.resample import low_variance
 from algorithms.optimisers import PSO, DifferentialEvolution
 from algorithms.tilemaps import TiledMaps
 from algorithms.types import MapSpec
-from bench.simulate import dataset_for, simulate
+from bench.data.simulate import dataset_for, simulate
 from conftest import run_estimator
 
 
@@ -397,7 +397,7 @@ def test_proposal_draw_and_weight_gain_follow_the_sensor_precision(sensor, mode,
 
 
 def test_a_plugin_loaded_by_path_and_then_imported_registers_once():
-    from bench.runner import load_plugin
+    from bench.run import load_plugin
 
     from conftest import ROOT
 

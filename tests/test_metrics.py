@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from bench.metrics import ate, landmark_rmse, map_iou, nees, relation_error, rpe, surface
+from bench.score.metrics import ate, landmark_rmse, map_iou, nees, relation_error, rpe, surface
 
 
 def random_traj(rng, n=200):

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from algorithms import ESTIMATORS
-from bench.carmen import read_carmen
-from bench.metrics import relation_error
+from bench.data.carmen import read_carmen
+from bench.score.metrics import relation_error
 
 SLICE = 4300
 

@@ -7,8 +7,8 @@ import pandas as pd
 import pytest
 
 from bench.report import fmt_ci, mean_ci, render_report
-from bench.runner import load_results, run_specs
-from bench.suites import load_suite
+from bench.run import load_results, run_specs
+from bench.run.specs import load_suite
 from conftest import ROOT
 
 SUITE = """name = "mini"
@@ -31,7 +31,7 @@ params = { particles = [5, 8] }
 
 @pytest.fixture(scope="module")
 def rendered(tmp_path_factory):
-    from bench.runner import load_plugin
+    from bench.run import load_plugin
 
     plugin = str(ROOT / "tests" / "plugins" / "failing_estimator.py")
     load_plugin(plugin)
@@ -128,7 +128,7 @@ def test_a_rerendered_report_keeps_its_suites_heading():
     import pandas as pd
 
     from bench.report import _suite_heading
-    from bench.suites import load_suite
+    from bench.run.specs import load_suite
 
     smoke = load_suite("smoke")
     assert _suite_heading(pd.DataFrame({"suite": ["smoke", "smoke"]})) == ("fastslam-bench: smoke suite", smoke.description)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from bench.errors import DatasetError
-from bench.rosbag import read_rosbag, write_rosbag2
+from bench.data.rosbag import read_rosbag, write_rosbag2
 from conftest import run_cli
 
 
@@ -18,7 +18,7 @@ def aces_pair():
     bag, log = SHARED / "real" / "aces.bag", SHARED / "real" / "aces.raw.log.gz"
     if not bag.exists() or not log.exists():
         pytest.skip("shared ACES bag / log not present")
-    from bench.carmen import read_carmen
+    from bench.data.carmen import read_carmen
 
     return bag, read_rosbag(bag), read_carmen(log)
 
@@ -61,7 +61,7 @@ def test_ros2_copies_of_the_aces_bag_read_the_same(aces_pair, tmp_path, storage)
 
 @pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
 def test_a_scene_exported_as_a_ros2_bag_reads_back(tmp_path, capsys, storage):
-    from bench.simulate import dataset_for
+    from bench.data.simulate import dataset_for
 
     ds = dataset_for("scene_1", seed=0, sensor="lidar-2d")
     out = tmp_path / "bag"
@@ -186,7 +186,7 @@ def test_evaluate_scores_a_slam_systems_tf_in_a_bag_against_our_ground_truth(tmp
     from rosbags.rosbag2 import Writer
     from rosbags.typesys import Stores, get_typestore
 
-    from bench.simulate import dataset_for
+    from bench.data.simulate import dataset_for
 
     ds = dataset_for("scene_1", seed=0, sensor="lidar-2d")
     ref = tmp_path / "ours"

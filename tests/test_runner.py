@@ -12,8 +12,8 @@ import pandas as pd
 import pytest
 
 from bench.errors import ConfigError
-from bench.runner import ResultStore, code_version, load_results, run_specs
-from bench.suites import load_suite
+from bench.run import ResultStore, code_version, load_results, run_specs
+from bench.run.specs import load_suite
 from conftest import ROOT, run_cli
 
 PLUGIN = str(ROOT / "tests" / "plugins" / "failing_estimator.py")
@@ -87,7 +87,7 @@ def test_run_writes_records_and_artefacts_and_resumes(tiny_suite, tmp_path):
 
 @pytest.mark.slow
 def test_failing_estimator_is_recorded_and_the_suite_completes(tmp_path):
-    from bench.runner import load_plugin
+    from bench.run import load_plugin
 
     load_plugin(PLUGIN)
     p = tmp_path / "f.toml"
@@ -105,8 +105,8 @@ def test_failing_estimator_is_recorded_and_the_suite_completes(tmp_path):
 
 
 def test_time_limit_is_enforced(tmp_path):
-    from bench.runner import execute
-    from bench.suites import DataSpec, RunSpec
+    from bench.run import execute
+    from bench.run.specs import DataSpec, RunSpec
 
     spec = RunSpec("t", "t", "fastslam", (("particles", 30),), DataSpec("scene", "scene_2", "lidar-2d"), 0, time_limit=0.5)
     rec = execute(spec)["record"]
@@ -164,8 +164,8 @@ def test_dask_path_gives_the_same_results_as_the_local_path(tiny_suite, tmp_path
 
 
 def test_skipped_runs_state_the_reason(tmp_path, shared_data):
-    from bench.runner import execute
-    from bench.suites import DataSpec, RunSpec
+    from bench.run import execute
+    from bench.run.specs import DataSpec, RunSpec
 
     spec = RunSpec("t", "t", "ekf-slam", (), DataSpec("log", str(shared_data / "real" / "aces.raw.log.gz")), 0)
     rec = execute(spec)["record"]
@@ -174,8 +174,8 @@ def test_skipped_runs_state_the_reason(tmp_path, shared_data):
 
 @pytest.mark.slow
 def test_real_log_scored_on_relations(shared_data):
-    from bench.runner import execute
-    from bench.suites import DataSpec, RunSpec
+    from bench.run import execute
+    from bench.run.specs import DataSpec, RunSpec
 
     spec = RunSpec("t", "t", "odometry", (), DataSpec("log", str(shared_data / "real" / "aces.raw.log.gz")), 0)
     rec = execute(spec)["record"]
@@ -245,7 +245,7 @@ max_frames = 5
 
 @pytest.fixture
 def flaky(tmp_path):
-    from bench.runner import load_plugin
+    from bench.run import load_plugin
 
     plug = tmp_path / "flaky_plugin.py"
     plug.write_text(FLAKY)
@@ -284,7 +284,7 @@ def test_retry_failed_from_the_cli_says_how_many_done_runs_failed(flaky, tmp_pat
 
 
 def test_an_edited_plugin_makes_its_runs_new(flaky, tmp_path):
-    from bench.runner import code_version
+    from bench.run import code_version
 
     suite, plug = flaky
     out = tmp_path / "res"
@@ -298,7 +298,7 @@ def test_an_edited_plugin_makes_its_runs_new(flaky, tmp_path):
 
 @pytest.mark.slow
 def test_duplicate_specs_are_merged_and_counted(tmp_path, capsys):
-    from bench.runner import unique_specs
+    from bench.run import unique_specs
 
     p = tmp_path / "dup.toml"
     p.write_text(FLAKY_SUITE.replace('"odometry", "test-flaky"', '"odometry"') +
@@ -311,7 +311,7 @@ def test_duplicate_specs_are_merged_and_counted(tmp_path, capsys):
 
 
 def test_a_failing_warm_up_says_so_and_does_not_stop(monkeypatch, capsys):
-    import bench.runner as R
+    import bench.run.execution as R
     from algorithms import ESTIMATORS
 
     def broken(name, **kw):
@@ -326,9 +326,9 @@ def test_a_failing_warm_up_says_so_and_does_not_stop(monkeypatch, capsys):
 
 
 def test_every_record_key_has_a_row_in_the_result_schema(tmp_path):
-    from bench.runner import execute
+    from bench.run import execute
     from bench.schema import check_record, column, header
-    from bench.suites import DataSpec, RunSpec
+    from bench.run.specs import DataSpec, RunSpec
 
     spec = RunSpec("t", "t", "fastslam", (("particles", 4),), DataSpec("scene", "scene_1", "sparse", max_frames=10), 0)
     rec = execute(spec)["record"]
@@ -337,3 +337,21 @@ def test_every_record_key_has_a_row_in_the_result_schema(tmp_path):
     assert header("ate_rmse") == "ATE RMSE (m)" and column("p_particles").label == "parameter particles"
     with pytest.raises(KeyError, match="without a row in bench.schema.COLUMNS: my_new_metric"):
         check_record({**rec, "my_new_metric": 1.0})
+
+
+@pytest.mark.slow
+def test_an_install_outside_the_checkout_has_its_scenes_and_suites(tmp_path):
+    """pip install (not editable) into a folder, then run from elsewhere: the built-in scenes and
+    suites ship in the package, the dataset cache leaves the checkout."""
+    target = tmp_path / "site"
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(target),
+                    str(ROOT)], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    env = {**os.environ, "PYTHONPATH": str(target), "XDG_CACHE_HOME": str(tmp_path / "xdg")}
+    env.pop("FASTSLAM_BENCH_CACHE", None)
+    code = ("import bench, json; from bench.data.scene import list_scenes; from bench.run.specs import load_suite; "
+            "from bench.data.simulate import dataset_for; ds = dataset_for('scene_1', sensor='sparse'); "
+            "print(json.dumps([str(bench.PROJECT_ROOT), list_scenes(), len(load_suite('smoke').runs), str(bench.user_cache())]))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, check=True, capture_output=True, text=True).stdout
+    root, scenes, runs, cache = json.loads(out.strip().splitlines()[-1])
+    assert root == "None" and {"scene_1", "scene_2", "scene_3"} <= set(scenes) and runs > 0
+    assert cache == str(tmp_path / "xdg" / "fastslam-bench") and any((tmp_path / "xdg" / "fastslam-bench").iterdir())

@@ -5,9 +5,9 @@ import pytest
 
 from algorithms.kernels.motion import decompose
 from algorithms.types import LidarSpec
-from bench.scene import load_scene
-from bench.sensors import NoiseModel, get_profile
-from bench.simulate import noisy_odometry, simulate
+from bench.data.scene import load_scene
+from bench.data.sensors import NoiseModel, get_profile
+from bench.data.simulate import noisy_odometry, simulate
 
 ALPHAS = (0.005, 0.005, 0.01, 0.01)
 

@@ -12,15 +12,15 @@ import matplotlib
 
 matplotlib.use("Agg")  # before any submodule imports pyplot: reports render without a display
 
-from .document import Doc, _suite_heading, real_section, render_report  # noqa: E402
-from .figures import (fig_degeneration, fig_maps_and_paths, fig_noise, fig_noise_curves, fig_real_ess,  # noqa: E402
+from bench.report.document import Doc, _suite_heading, real_section, render_report  # noqa: E402
+from bench.report.figures import (fig_degeneration, fig_maps_and_paths, fig_noise, fig_noise_curves, fig_real_ess,  # noqa: E402
                       fig_real_maps, fig_sweep_deviation, fig_sweep_maps, fig_time_vs_n, fig_xy)
-from .inputs import collect, save_compact  # noqa: E402
-from .reference import GMAPPING_30, PAPER_TABLE1, PUBLISHED_REAL  # noqa: E402
-from .stats import (ALPHA, VERDICT_RULE, degradation_slopes, fmt_ci, interaction_verdict, mean_ci, paired,  # noqa: E402
+from bench.report.inputs import collect, save_compact  # noqa: E402
+from bench.report.reference import GMAPPING_30, PAPER_TABLE1, PUBLISHED_REAL  # noqa: E402
+from bench.report.stats import (ALPHA, VERDICT_RULE, degradation_slopes, fmt_ci, interaction_verdict, mean_ci, paired,  # noqa: E402
                     rank_biserial, verdict, wilcoxon)
-from .style import CORRECTED, ESTIMATORS_ORDER, FASTSLAM_VARIANTS, LABELS, REAL_ESTIMATORS, colour, label  # noqa: E402
-from .tables import (ACCURACY_COLUMNS, NOISE_COLUMNS, accuracy_table, claims, comparisons, failures_table,  # noqa: E402
+from bench.report.style import CORRECTED, ESTIMATORS_ORDER, FASTSLAM_VARIANTS, LABELS, REAL_ESTIMATORS, colour, label  # noqa: E402
+from bench.report.tables import (ACCURACY_COLUMNS, NOISE_COLUMNS, accuracy_table, claims, comparisons, failures_table,  # noqa: E402
                      noise_claims, real_table, table1)
 
 __all__ = ["render_report", "Doc", "collect", "save_compact", "accuracy_table", "table1", "comparisons", "claims",

@@ -11,14 +11,14 @@ import matplotlib.pyplot as plt
 import pandas as pd
 from tabulate import tabulate
 
-from ..errors import BenchError, ConfigError
-from ..schema import short_header
-from .figures import _crop_map, fig_degeneration, fig_maps_and_paths, fig_noise, fig_noise_curves, fig_real_ess, fig_real_maps, fig_sweep_deviation, fig_sweep_maps, fig_time_vs_n, fig_xy
-from .inputs import _attach_maps, collect, save_compact
-from .selection import _pick, _real_logs, _scene_of, _sweep, real_map_runs
-from .stats import VERDICT_RULE, fmt_ci
-from .style import FASTSLAM_VARIANTS
-from .tables import NOISE_COLUMNS, accuracy_table, claims, comparisons, failures_table, real_table, table1
+from bench.errors import BenchError, ConfigError
+from bench.schema import short_header
+from bench.report.figures import _crop_map, fig_degeneration, fig_maps_and_paths, fig_noise, fig_noise_curves, fig_real_ess, fig_real_maps, fig_sweep_deviation, fig_sweep_maps, fig_time_vs_n, fig_xy
+from bench.report.inputs import _attach_maps, collect, save_compact
+from bench.report.selection import _pick, _real_logs, _scene_of, _sweep, real_map_runs
+from bench.report.stats import VERDICT_RULE, fmt_ci
+from bench.report.style import FASTSLAM_VARIANTS
+from bench.report.tables import NOISE_COLUMNS, accuracy_table, claims, comparisons, failures_table, real_table, table1
 
 
 # ----------------------------------------------------------------------------- document
@@ -125,11 +125,11 @@ def real_section(doc, df, series):
 # ----------------------------------------------------------------------------- main
 def _suite_heading(df) -> tuple[str | None, str]:
     """Title and description of the suite the runs came from, when it is one suite with a file
-    under suites/ (so a re-rendered report keeps the heading ``fastslam-bench run`` gave it)."""
+    under bench/builtin/suites/ (so a re-rendered report keeps the heading ``fastslam-bench run`` gave it)."""
     names = set(df["suite"].dropna().astype(str)) if "suite" in df else set()
     if len(names) != 1:
         return None, ""
-    from ..suites import load_suite
+    from bench.run.specs import load_suite
 
     name = names.pop()
     try:
@@ -205,7 +205,7 @@ def render_report(results, out=None, title=None, suite_description: str = "") ->
 
     if figure_scenes:
         doc.h(2, "Figure 1: the scenes")
-        from ..plots import plot_scenes
+        from bench.report.plots import plot_scenes
 
         p = plot_scenes(figure_scenes[:3], out=out / "figures" / "fig1_scenes.png")
         doc.figures.append(p)

@@ -7,9 +7,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from .selection import _n, _pick, _scene_of, _sweep, _time_col
-from .stats import _level, mean_ci
-from .style import ESTIMATORS_ORDER, FASTSLAM_VARIANTS, REAL_ESTIMATORS, colour, label
+from bench.report.selection import _n, _pick, _scene_of, _sweep, _time_col
+from bench.report.stats import _level, mean_ci
+from bench.report.style import ESTIMATORS_ORDER, FASTSLAM_VARIANTS, REAL_ESTIMATORS, colour, label
 
 
 def fig_maps_and_paths(doc, df, series, scene, num):
@@ -18,7 +18,7 @@ def fig_maps_and_paths(doc, df, series, scene, num):
     rows = [(e, r) for e, r in rows if r is not None and str(r["run_id"]) in series]
     if not rows or sc is None:
         return
-    from ..plots import draw_occupancy
+    from bench.report.plots import draw_occupancy
 
     fig, axes = plt.subplots(1, len(rows) + 1, figsize=(4.2 * (len(rows) + 1) * max(1, sc.map_spec.width / sc.map_spec.height / 1.6), 4.0),
                              squeeze=False)
@@ -118,7 +118,7 @@ def fig_sweep_maps(doc, df, series, scene="scene_1", est="fastslam-pso", num=10)
     d = d[[("own_map" in series.get(str(r), {})) or ("map" in series.get(str(r), {})) for r in d["run_id"]]]
     if d.empty:
         return
-    from ..plots import draw_occupancy
+    from bench.report.plots import draw_occupancy
 
     n = len(d)
     cols = min(5, n)
@@ -277,7 +277,7 @@ def _crop_map(prob, spec_arr, margin=10):
 
 
 def fig_real_maps(doc, df, series, log, num):
-    from ..plots import draw_occupancy
+    from bench.report.plots import draw_occupancy
     from algorithms.types import MapSpec
 
     rows = [(e, _pick(df, log, e)) for e in REAL_ESTIMATORS]

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..errors import BenchError
+from bench.errors import BenchError
 
 
 # ----------------------------------------------------------------------------- inputs
@@ -22,7 +22,7 @@ def collect(source) -> tuple[pd.DataFrame, dict]:
                     rid, _, name = k.partition("/")
                     series.setdefault(rid, {})[name] = z[k]
         return df, series
-    from ..runner import load_results
+    from bench.run import load_results
 
     df = load_results(src)
     if df.empty:
@@ -32,7 +32,7 @@ def collect(source) -> tuple[pd.DataFrame, dict]:
         d = src / "runs" / str(r["run_id"])
         s = {}
         if (d / "trajectory.tum").exists():
-            from ..formats import read_tum
+            from bench.data.formats import read_tum
 
             t, p = read_tum(d / "trajectory.tum")
             s["t"] = t
@@ -53,7 +53,7 @@ def _attach_maps(source, df, series, wanted):
     src = Path(source)
     if not (src / "runs").exists():
         return
-    from ..formats import read_map
+    from bench.data.formats import read_map
 
     for rid in wanted:
         for key, name in (("map", "map.yaml"), ("own_map", "own_map.yaml")):

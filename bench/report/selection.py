@@ -3,12 +3,12 @@ from __future__ import annotations
 
 import pandas as pd
 
-from .style import FASTSLAM_VARIANTS, REAL_ESTIMATORS
+from bench.report.style import FASTSLAM_VARIANTS, REAL_ESTIMATORS
 
 
 # ----------------------------------------------------------------------------- figures
 def _scene_of(name):
-    from ..scene import is_scene_ref, load_scene
+    from bench.data.scene import is_scene_ref, load_scene
 
     try:
         return load_scene(name) if is_scene_ref(name) else None

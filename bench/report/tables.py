@@ -7,11 +7,11 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from ..schema import short_header
-from .reference import GMAPPING_30, PAPER_TABLE1, PUBLISHED_REAL
-from .selection import _n, _real_logs, _sweep, _time_col
-from .stats import ALPHA, _level, fmt_ci, interaction_verdict, paired, rank_biserial, verdict, wilcoxon
-from .style import CORRECTED, FASTSLAM_VARIANTS, REAL_ESTIMATORS, label
+from bench.schema import short_header
+from bench.report.reference import GMAPPING_30, PAPER_TABLE1, PUBLISHED_REAL
+from bench.report.selection import _n, _real_logs, _sweep, _time_col
+from bench.report.stats import ALPHA, _level, fmt_ci, interaction_verdict, paired, rank_biserial, verdict, wilcoxon
+from bench.report.style import CORRECTED, FASTSLAM_VARIANTS, REAL_ESTIMATORS, label
 
 
 # ----------------------------------------------------------------------------- tables

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from algorithms import ESTIMATORS
-from bench.simulate import dataset_for
+from bench.data.simulate import dataset_for
 
 CASES = [
     ("odometry", "scene_2", "lidar-2d", {}),

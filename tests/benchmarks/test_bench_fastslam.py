@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from algorithms import ESTIMATORS
-from bench.simulate import dataset_for
+from bench.data.simulate import dataset_for
 
 CASES = list(itertools.product(["scene_1", "scene_2"], ["reference", "lidar-2d"], [10, 30, 100]))
 
@@ -46,7 +46,7 @@ def test_real_log_cost_per_processed_scan(benchmark, shared_data, name, log):
     for recorded data): each round steps the log until the filter has made one update (gated
     frames cost microseconds). For CPU time rather than wall time, as GMapping's figure is given,
     run with ``--benchmark-timer time.process_time``."""
-    from bench.carmen import read_carmen
+    from bench.data.carmen import read_carmen
 
     ds = read_carmen(shared_data / "real" / f"{log}.raw.log.gz")
     est = ESTIMATORS.create(name, particles=30)

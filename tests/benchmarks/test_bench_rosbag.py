@@ -3,7 +3,7 @@ import pytest
 
 
 def test_read_aces_bag(benchmark, shared_data):
-    from bench.rosbag import read_rosbag
+    from bench.data.rosbag import read_rosbag
 
     bag = shared_data / "real" / "aces.bag"
     if not bag.exists():

@@ -1,8 +1,8 @@
 """Simulation speed: 100 steps of scene_2 with 360 beams (run with --benchmark-only)."""
 import pytest
 
-from bench.scene import load_scene
-from bench.simulate import simulate
+from bench.data.scene import load_scene
+from bench.data.simulate import simulate
 
 
 @pytest.fixture(scope="module")

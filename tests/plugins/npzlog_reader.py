@@ -1,7 +1,7 @@
 """A test plugin: a dataset reader for '.npzlog' files (a stored dataset under another name), to
 check that a new format is one registered reader and nothing else."""
-from bench.dataset import Dataset
-from bench.readers import Reader, register_reader
+from bench.data.dataset import Dataset
+from bench.data.readers import Reader, register_reader
 
 
 def read_npzlog(path, resolution=0.05, robot=None):

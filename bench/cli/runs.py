@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 from tabulate import tabulate
 
-from .errors import BenchError, ConfigError, check_writable
-from .schema import header
+from bench.errors import BenchError, ConfigError, check_writable
+from bench.schema import header
 
 
 def _plugins(args):
-    from .runner import load_plugin
+    from bench.run import load_plugin
 
     for p in getattr(args, "plugin", None) or []:
         load_plugin(p)
@@ -78,7 +78,7 @@ def _check_estimator(name, params):
     error before any work is done, not a failed run."""
     from algorithms import ESTIMATORS, OPTIMISERS
 
-    from .suites import nest_params
+    from bench.run.specs import nest_params
 
     est = ESTIMATORS.create(name, **nest_params(params))
     cfg = getattr(est, "config", None)
@@ -88,27 +88,27 @@ def _check_estimator(name, params):
 
 
 def _spec_for(args):
-    from .suites import DataSpec, RunSpec, parse_estimator
+    from bench.run.specs import DataSpec, RunSpec, parse_estimator
 
     _check_counts(args)
     if args.sensor:
-        from .sensors import get_profile
+        from bench.data.sensors import get_profile
 
         get_profile(args.sensor)
     if args.noise:
-        from .sensors import NoiseModel
+        from bench.data.sensors import NoiseModel
 
         NoiseModel.parse(args.noise)
     name, inline = parse_estimator(args.estimator)
     params = {**inline, **_parse_params(args.param)}
     ref = str(args.dataset)
-    from .sources import check_dataset_ref
+    from bench.data.sources import check_dataset_ref
 
     check_dataset_ref(ref)
     p = Path(ref)
-    from .cli import _bag_kwargs
-    from .readers import reader_for
-    from .sources import dataset_kind
+    from bench.cli import _bag_kwargs
+    from bench.data.readers import reader_for
+    from bench.data.sources import dataset_kind
 
     kind = dataset_kind(p)
     opts = _bag_kwargs(args)
@@ -125,7 +125,7 @@ def _spec_for(args):
                   options=tuple(sorted(opts.items())))
     from algorithms import ESTIMATORS
 
-    from .suites import normalise_params
+    from bench.run.specs import normalise_params
 
     params = normalise_params(ESTIMATORS.get(name), params)  # fails early on a bad parameter
     _check_estimator(name, params)
@@ -141,7 +141,7 @@ SLAM_PRINTS = ("ate_rmse", "ate_se2_rmse", "ate_max", "final_error", "odom_final
 
 
 def cmd_slam(args):
-    from .runner import ResultStore, execute
+    from bench.run import ResultStore, execute
 
     plugins = _plugins(args)
     spec = _spec_for(args)
@@ -151,7 +151,7 @@ def cmd_slam(args):
     payload = execute(spec, plugins=plugins)
     rec = payload["record"]
     store = ResultStore(out)
-    from .runner import code_version
+    from bench.run import code_version
 
     cv = code_version(plugins)
     rid = spec.run_id(cv)
@@ -174,8 +174,8 @@ def cmd_slam(args):
 
 
 def cmd_run(args):
-    from .runner import load_results, run_specs
-    from .suites import load_suite
+    from bench.run import load_results, run_specs
+    from bench.run.specs import load_suite
 
     _check_counts(args)
     plugins = _plugins(args)
@@ -198,7 +198,7 @@ def cmd_run(args):
     check_writable(out, "results folder")
     if not args.no_report:
         check_writable(Path(args.report or f"reports/{suite.name}"), "report folder")
-    from .runner import unique_specs
+    from bench.run import unique_specs
 
     unique, dup = unique_specs(specs, plugins)
     print(f"suite {suite.name}: {len(unique)} runs" + (f" ({dup} duplicate{'s' if dup != 1 else ''} merged)" if dup else "") + f" -> {out}",
@@ -220,7 +220,7 @@ def cmd_run(args):
     if not args.quiet:
         _print_summary(df)
     if not args.no_report:
-        from .report import render_report
+        from bench.report import render_report
 
         rep = render_report(out, args.report or f"reports/{suite.name}", title=f"fastslam-bench: {suite.name} suite",
                             suite_description=suite.description)
@@ -242,7 +242,7 @@ def _print_summary(df):
 def _associate(t_ref, t_est, max_diff):
     if len(t_ref) == len(t_est) and np.allclose(t_ref, t_est, atol=max_diff):
         return np.arange(len(t_ref)), np.arange(len(t_est))
-    from .formats import nearest_stamps
+    from bench.data.formats import nearest_stamps
 
     idx, off = nearest_stamps(t_ref, t_est)
     ok = off <= max_diff
@@ -250,10 +250,10 @@ def _associate(t_ref, t_est, max_diff):
 
 
 def cmd_evaluate(args):
-    from . import metrics as M
-    from .formats import read_map, read_tum
+    from bench.score import metrics as M
+    from bench.data.formats import read_map, read_tum
 
-    from .rosbag import is_bag, read_bag_trajectory
+    from bench.data.rosbag import is_bag, read_bag_trajectory
 
     def traj(f):  # a TUM file, or a bag: a SLAM system's /tf (map -> odom -> base) or a /ground_truth topic
         return read_bag_trajectory(f) if is_bag(Path(f)) else read_tum(f)
@@ -292,7 +292,7 @@ def cmd_evaluate(args):
 
 
 def cmd_report(args):
-    from .report import render_report
+    from bench.report import render_report
 
     if args.output:
         check_writable(Path(args.output), "report folder")
@@ -317,7 +317,7 @@ def add_parsers(sub):
     sp.add_argument("--odom-noise", type=float, default=1.0)
     sp.add_argument("--max-frames", type=int)
     sp.add_argument("--resolution", type=float, default=0.05, help="map resolution for CARMEN logs and ROS bags (m)")
-    from .cli import bag_opts
+    from bench.cli import bag_opts
 
     bag_opts(sp)
     sp.add_argument("--time-limit", type=float, help="seconds")
@@ -327,7 +327,7 @@ def add_parsers(sub):
     sp.set_defaults(func=cmd_slam)
 
     sp = sub.add_parser("run", help="run a suite (default: paper) in parallel and render its report")
-    sp.add_argument("suite", nargs="?", default="paper", help="suite name (suites/NAME.toml) or path")
+    sp.add_argument("suite", nargs="?", default="paper", help="suite name (bench/builtin/suites/NAME.toml) or path")
     sp.add_argument("--jobs", "-j", type=int, help="parallel processes (default: all cores)")
     sp.add_argument("--scheduler", help="dask.distributed scheduler address (tcp://host:8786)")
     sp.add_argument("-o", "--output", help="results folder (default results/SUITE)")

@@ -26,7 +26,7 @@ import numpy as np
 
 from algorithms.types import LandmarkSensorSpec, LidarSpec
 
-from .errors import ConfigError
+from bench.errors import ConfigError
 
 STUDENT_NU = 3.0
 

@@ -16,8 +16,8 @@ import numpy as np
 
 from algorithms.types import MapSpec, wrap_angle
 
-from . import PROJECT_ROOT
-from .errors import SceneError, located, read_text
+from bench import BUILTIN
+from bench.errors import SceneError, located, read_text
 
 SCENE_KEYS = {"title", "description", "image", "size", "resolution", "origin", "start", "landmarks",
               "route", "motion", "sensor", "source"}
@@ -30,7 +30,7 @@ DEFAULT_ALPHAS = (0.005, 0.005, 0.01, 0.01)
 
 
 def scenes_dir() -> Path:
-    return Path(os.environ.get("FASTSLAM_BENCH_SCENES", PROJECT_ROOT / "scenes"))
+    return Path(os.environ.get("FASTSLAM_BENCH_SCENES", BUILTIN / "scenes"))
 
 
 @dataclass

@@ -3,7 +3,7 @@
 ``SCORERS`` is applied in order by the runner; a scorer returns the columns it can compute (none
 when the dataset lacks what it needs) and may leave artefacts (a rasterised map) in
 ``out.artefacts`` for the result store. Every column a scorer returns needs its row in
-``bench.schema.COLUMNS``: a new metric is a function here (plain maths in ``bench.metrics``) and
+``bench.schema.COLUMNS``: a new metric is a function here (plain maths in ``bench.score.metrics``) and
 that row.
 """
 from __future__ import annotations
@@ -13,7 +13,7 @@ from typing import Callable
 
 import numpy as np
 
-from . import metrics as M
+from bench.score import metrics as M
 
 
 @dataclass

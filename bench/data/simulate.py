@@ -17,17 +17,17 @@ from algorithms.kernels.motion import decompose
 from algorithms.kernels.raycast import raycast, visible_landmarks
 from algorithms.types import wrap_angle
 
-from . import PROJECT_ROOT
-from .dataset import VERSION, Dataset
-from .errors import ConfigError
-from .scene import Scene, load_scene
-from .sensors import NoiseModel, get_profile
+from bench import user_cache
+from bench.data.dataset import VERSION, Dataset
+from bench.errors import ConfigError
+from bench.data.scene import Scene, load_scene
+from bench.data.sensors import NoiseModel, get_profile
 
 SIM_VERSION = 1  # bump when the simulator's output changes for the same arguments
 
 
 def cache_dir() -> Path:
-    return Path(os.environ.get("FASTSLAM_BENCH_CACHE", PROJECT_ROOT / "datasets" / "cache"))
+    return user_cache()
 
 
 def noisy_odometry(gt: np.ndarray, alphas, rng: np.random.Generator, scale: float = 1.0) -> np.ndarray:

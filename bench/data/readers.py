@@ -1,10 +1,10 @@
 """Dataset readers: one registered ``Reader`` per file format.
 
-``bench.sources.open_dataset`` (and through it ``info``, ``slam``, ``export``, ``evaluate`` and
+``bench.data.sources.open_dataset`` (and through it ``info``, ``slam``, ``export``, ``evaluate`` and
 suites) resolves a path with ``reader_for``; nothing else in the harness names a format. A new
 format is one module with a read function and one ``register_reader`` call::
 
-    from bench.readers import Reader, register_reader
+    from bench.data.readers import Reader, register_reader
 
     def read_mylog(path, resolution=0.05, **options) -> Dataset: ...
 
@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from .errors import DatasetError
+from bench.errors import DatasetError
 
 
 @dataclass(frozen=True)
@@ -83,9 +83,9 @@ def _builtin():
     if _LOADED:
         return
     _LOADED = True
-    from .carmen import is_log, read_carmen
-    from .dataset import Dataset
-    from .rosbag import BAG_SUFFIXES, is_bag, read_rosbag
+    from bench.data.carmen import is_log, read_carmen
+    from bench.data.dataset import Dataset
+    from bench.data.rosbag import BAG_SUFFIXES, is_bag, read_rosbag
 
     def read_npz(path, resolution=0.05):
         return Dataset.load(path)

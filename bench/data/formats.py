@@ -8,7 +8,7 @@ import numpy as np
 
 from algorithms.types import MapSpec
 
-from .errors import DatasetError, located, read_text
+from bench.errors import DatasetError, located, read_text
 
 
 def write_tum(path, t, poses) -> Path:

@@ -18,8 +18,8 @@ import numpy as np
 
 from algorithms.types import LidarSpec, MapSpec
 
-from .dataset import Dataset
-from .errors import DatasetError, located
+from bench.data.dataset import Dataset
+from bench.errors import DatasetError, located
 
 LOG_SUFFIXES = (".log", ".clf", ".carmen")
 

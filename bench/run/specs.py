@@ -16,19 +16,19 @@ from pathlib import Path
 
 from algorithms import ESTIMATORS, RegistryError, instance_name
 
-from . import PROJECT_ROOT
-from .errors import ConfigError, located, read_text
-from .scene import is_scene_ref
-from .sensors import NoiseModel
+from bench import BUILTIN, PROJECT_ROOT
+from bench.errors import ConfigError, located, read_text
+from bench.data.scene import is_scene_ref
+from bench.data.sensors import NoiseModel
 
 TOP_KEYS = {"name", "description", "seeds", "time_limit", "defaults", "experiment"}
-# an experiment's keys, besides the options of the dataset readers (bench.readers: a bag's scan_topic, ...)
+# an experiment's keys, besides the options of the dataset readers (bench.data.readers: a bag's scan_topic, ...)
 BASE_EXP_KEYS = {"name", "scenes", "logs", "datasets", "estimators", "params", "seeds", "sensor", "noise", "odom_noise",
                  "max_frames", "time_limit", "resolution", "description"}
 
 
 def exp_keys() -> set[str]:
-    from .readers import reader_options
+    from bench.data.readers import reader_options
 
     return BASE_EXP_KEYS | reader_options()
 
@@ -38,7 +38,7 @@ def default_keys() -> set[str]:
 
 
 def suites_dir() -> Path:
-    return Path(os.environ.get("FASTSLAM_BENCH_SUITES", PROJECT_ROOT / "suites"))
+    return Path(os.environ.get("FASTSLAM_BENCH_SUITES", BUILTIN / "suites"))
 
 
 @dataclass(frozen=True)
@@ -203,8 +203,10 @@ def _expand(path, where, suite_name, e, top_seeds, top_limit):
             if kind != "scene":
                 p = Path(ref)
                 if not p.is_absolute():
-                    p = (path.parent / p).resolve() if (path.parent / p).exists() else (PROJECT_ROOT / p).resolve()
-                from .readers import reader_for
+                    # relative to the suite file, else to the working folder, else to a checkout's root
+                    tries = [path.parent / p, Path.cwd() / p] + ([PROJECT_ROOT / p] if PROJECT_ROOT is not None else [])
+                    p = next((t for t in tries if t.exists()), tries[-1]).resolve()
+                from bench.data.readers import reader_for
 
                 r = reader_for(p)
                 if not p.is_file() and not (p.is_dir() and r is not None and r.folder):
@@ -232,7 +234,7 @@ def _expand(path, where, suite_name, e, top_seeds, top_limit):
                 raise ConfigError(located(path, f"{where}.noise", str(err))) from None
     sensor = e.get("sensor")
     if sensor is not None:
-        from .sensors import get_profile
+        from bench.data.sensors import get_profile
 
         try:
             get_profile(sensor)
@@ -247,7 +249,7 @@ def _expand(path, where, suite_name, e, top_seeds, top_limit):
         raise ConfigError(located(path, f"{where}.time_limit", f"expected seconds >= 0 (0: no limit), got {limit!r}"))
     limit = float(limit)
     res = float(e.get("resolution", 0.05))
-    from .readers import READERS, reader_options
+    from bench.data.readers import READERS, reader_options
 
     path_opts = {o for r in READERS for o in r.path_options}
     bag_opts = {}  # options passed through to the readers of this experiment's logs

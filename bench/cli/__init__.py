@@ -12,7 +12,7 @@ from tabulate import tabulate
 
 from algorithms.registry import RegistryError
 
-from .errors import BenchError, check_writable
+from bench.errors import BenchError, check_writable
 
 
 def _print_table(rows: list[dict], as_json: bool, keys=None):
@@ -28,7 +28,7 @@ def _print_table(rows: list[dict], as_json: bool, keys=None):
 
 # ----------------------------------------------------------------------------- scenes and data
 def cmd_scenes(args):
-    from .scene import list_scenes, load_scene
+    from bench.data.scene import list_scenes, load_scene
 
     rows = []
     for name in list_scenes():
@@ -38,7 +38,7 @@ def cmd_scenes(args):
 
 
 def cmd_simulate(args):
-    from .simulate import dataset_for, simulate
+    from bench.data.simulate import dataset_for, simulate
 
     if args.output:
         check_writable(Path(args.output).parent, "output folder")
@@ -47,7 +47,7 @@ def cmd_simulate(args):
     out = args.output or f"{ds.name}-{ds.meta['sensor']}-s{args.seed}.npz"
     out = Path(out)
     if out.suffix in (".log", ".gz", ".clf"):
-        from .carmen import write_carmen
+        from bench.data.carmen import write_carmen
 
         write_carmen(ds, out)
     else:
@@ -57,14 +57,14 @@ def cmd_simulate(args):
 
 
 def _load_plugins(args):
-    from .runner import load_plugin
+    from bench.run import load_plugin
 
     for p in getattr(args, "plugin", None) or []:
         load_plugin(p)
 
 
 def cmd_info(args):
-    from .sources import open_dataset
+    from bench.data.sources import open_dataset
 
     _load_plugins(args)
 
@@ -77,22 +77,22 @@ def cmd_info(args):
 
 
 def cmd_plot_scenes(args):
-    from .plots import plot_scenes
+    from bench.report.plots import plot_scenes
 
     out = plot_scenes(args.scenes or ("scene_1", "scene_2", "scene_3"), out=args.output)
     print(f"wrote {out}")
 
 
 def cmd_export(args):
-    from .carmen import write_carmen
-    from .formats import write_map, write_tum
-    from .sources import open_dataset
+    from bench.data.carmen import write_carmen
+    from bench.data.formats import write_map, write_tum
+    from bench.data.sources import open_dataset
 
     _load_plugins(args)
 
     out = Path(args.output)
     if args.format == "rosbag2":
-        from .rosbag import write_rosbag2
+        from bench.data.rosbag import write_rosbag2
 
         check_writable(out.parent if str(out.parent) else Path("."), "output folder")
         if out.exists():
@@ -177,7 +177,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def cmd_sensors(args):
-    from .sensors import NOISE_KINDS, PROFILES
+    from bench.data.sensors import NOISE_KINDS, PROFILES
 
     rows = [{"profile": p.name, "beams": p.beams, "fov_deg": p.fov_deg, "max_range": p.max_range,
              "sigma": p.range_sigma, "units": "px (x scene resolution)" if p.in_pixels else "m", "description": p.description}
@@ -190,7 +190,7 @@ def cmd_sensors(args):
 
 
 def _extra(sub):
-    from .cli_runs import add_parsers
+    from bench.cli.runs import add_parsers
 
     add_parsers(sub)
 

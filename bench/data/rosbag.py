@@ -33,9 +33,9 @@ import numpy as np
 
 from algorithms.types import LidarSpec, MapSpec, se2_between, se2_compose
 
-from .dataset import Dataset
-from .errors import DatasetError, located
-from .formats import nearest_stamps, yaw_of_quaternion
+from bench.data.dataset import Dataset
+from bench.errors import DatasetError, located
+from bench.data.formats import nearest_stamps, yaw_of_quaternion
 
 SCAN_TYPE = "sensor_msgs/msg/LaserScan"
 ODOM_TYPE = "nav_msgs/msg/Odometry"
@@ -219,7 +219,7 @@ def read_rosbag(path, scan_topic: str | None = None, odom_topic: str | None = No
     hi = odom[:, :2].max(axis=0) + map_margin
     shape = (int(math.ceil((hi[1] - lo[1]) / resolution)), int(math.ceil((hi[0] - lo[0]) / resolution)))
     spec = MapSpec(resolution, (float(lo[0]), float(lo[1])), shape)
-    from .carmen import read_relations, relations_to_frames
+    from bench.data.carmen import read_relations, relations_to_frames
 
     rel, rel_path = None, None
     if relations == "auto":
@@ -254,7 +254,7 @@ def _relations_in(rel, m):
 
 
 def _gt_from_tum(path: Path, t: np.ndarray, max_diff: float) -> np.ndarray:
-    from .formats import read_tum
+    from bench.data.formats import read_tum
 
     tg, pg = read_tum(path)
     return _nearest_poses(tg, pg, t, max_diff, path)

@@ -9,7 +9,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .scene import Scene, load_scene  # noqa: E402
+from bench.data.scene import Scene, load_scene  # noqa: E402
 
 OBSTACLE_GRAY = 0.55
 

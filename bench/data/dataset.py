@@ -35,7 +35,7 @@ import numpy as np
 
 from algorithms.types import Frame, LandmarkSensorSpec, LidarSpec, MapSpec, Setup
 
-from .errors import DatasetError, located
+from bench.errors import DatasetError, located
 
 FORMAT = "fastslam-bench-dataset"
 VERSION = 1

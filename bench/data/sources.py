@@ -1,15 +1,15 @@
 """Open any dataset reference: a scene name or file (simulated, cached), or a file or folder that a
-registered reader (``bench.readers``: dataset ``.npz``, CARMEN logs, ROS bags, any plugin's) reads."""
+registered reader (``bench.data.readers``: dataset ``.npz``, CARMEN logs, ROS bags, any plugin's) reads."""
 from __future__ import annotations
 
 from pathlib import Path
 
-from .carmen import is_log  # noqa: F401 - kept for callers of the old name
-from .dataset import Dataset
-from .errors import DatasetError
-from .readers import formats, read, reader_for
-from .scene import is_scene_ref, list_scenes
-from .simulate import dataset_for
+from bench.data.carmen import is_log  # noqa: F401 - kept for callers of the old name
+from bench.data.dataset import Dataset
+from bench.errors import DatasetError
+from bench.data.readers import formats, read, reader_for
+from bench.data.scene import is_scene_ref, list_scenes
+from bench.data.simulate import dataset_for
 
 
 def _check_kind(p: Path):
@@ -43,7 +43,7 @@ def check_dataset_ref(ref) -> None:
         return
     if not is_scene_ref(ref):
         raise DatasetError(f"{ref}: no such scene, dataset file or log (scenes: {', '.join(list_scenes())})")
-    from .scene import load_scene
+    from bench.data.scene import load_scene
 
     load_scene(ref)
 

@@ -1,0 +1,162 @@
+"""One run: open its dataset, run the estimator frame by frame (CPU and wall time, a time limit),
+score it (``bench.score.scoring``). ``execute`` never raises: a failure is a record.
+"""
+from __future__ import annotations
+
+import json
+import resource
+import sys
+import time
+import traceback
+
+import numpy as np
+
+from bench.run.plugins import load_plugin
+
+
+class RunTimeout(Exception):
+    pass
+
+
+_WARM = False
+
+
+def warm_up():
+    """Load every compiled kernel once per process, so that no run's timing includes it."""
+    global _WARM
+    if _WARM:
+        return
+    _WARM = True
+    from algorithms import ESTIMATORS
+
+    from bench.data.simulate import simulate
+
+    def warn(what, e):  # a run's own errors are recorded by the run; here only say what it costs
+        print(f"warning: warm-up of {what} failed ({type(e).__name__}: {e}); its first run's time includes "
+              "compiling its kernels", file=sys.stderr)
+
+    try:
+        ds = simulate("scene_1", seed=0, sensor="sparse").truncated(4)
+    except Exception as e:  # noqa: BLE001 - a warm-up never stops a benchmark
+        warn("the kernels", e)
+        return
+    for name, params in (("fastslam", {"particles": 4}), ("fastslam-pso", {"particles": 4}), ("fastslam-de", {"particles": 4}),
+                         ("fastslam[model=beam]", {"particles": 4, "model": "beam"}), ("fastslam-landmarks-pso", {"particles": 4}),
+                         ("odometry", {})):
+        try:
+            est = ESTIMATORS.create(name.split("[")[0], **params)
+            est.reset(ds.setup(), np.random.default_rng(0))
+            for f in ds.frames():
+                est.step(f)
+            est.map()
+        except Exception as e:  # noqa: BLE001 - a warm-up never stops a benchmark
+            warn(name, e)
+
+
+# ----------------------------------------------------------------------------- one run
+def open_run_dataset(spec):
+    from bench.data.sources import open_dataset
+
+    d = spec.data
+    return open_dataset(d.ref, seed=spec.seed, sensor=d.sensor, noise=d.noise, odom_noise=d.odom_noise,
+                        resolution=d.resolution, max_frames=d.max_frames, **dict(d.options))
+
+
+def execute(spec, threads: int | None = None, plugins: tuple = ()) -> dict:
+    """Run one spec; never raises: failures come back as a record with status 'failed'."""
+    if threads:
+        try:
+            import numba
+
+            numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+        except Exception:
+            pass
+    for p in plugins:
+        load_plugin(p)
+    warm_up()
+    rec = {
+        "suite": spec.suite, "experiment": spec.experiment, "run": spec.name, "estimator": spec.estimator,
+        "params": json.dumps(dict(spec.params), default=str), "dataset": spec.data.label, "dataset_kind": spec.data.kind,
+        "sensor": spec.data.sensor, "noise": spec.data.noise, "odom_noise": spec.data.odom_noise, "seed": spec.seed,
+        "status": "ok", "error": "",
+    }
+    for k, v in spec.params:
+        rec[f"p_{k}"] = v
+    payload = {"record": rec}
+    t_start = time.perf_counter()
+    try:
+        _execute(spec, rec, payload, t_start)
+    except RunTimeout as e:
+        rec["status"] = "timeout"
+        rec["error"] = str(e)
+    except Exception as e:  # recorded, never raised: the suite goes on
+        rec["status"] = "failed"
+        rec["error"] = f"{type(e).__name__}: {e}".splitlines()[0][:500]
+        payload["traceback"] = traceback.format_exc()
+    rec["wall_s"] = time.perf_counter() - t_start
+    rec["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return payload
+
+
+def _execute(spec, rec, payload, t_start):
+    from algorithms import ESTIMATORS
+
+    from bench.schema import check_record
+    from bench.score.scoring import RunOutput, score
+
+    ds = open_run_dataset(spec)
+    rec["dataset_name"] = ds.name
+    rec["frames"] = len(ds)
+    entry = ESTIMATORS.get(spec.estimator)
+    missing = set(entry.cls.needs) - set(ds.provides())
+    if missing:
+        rec["status"] = "skipped"
+        rec["error"] = f"dataset {ds.name} has no {', '.join(sorted(missing))} (needed by {spec.estimator})"
+        return
+    est = entry.create(**spec.params_dict())
+    rng = np.random.default_rng(np.random.SeedSequence([spec.seed, 0xE57]))
+    t0 = time.perf_counter()
+    est.reset(ds.setup(), rng)
+    rec["reset_s"] = time.perf_counter() - t0
+    T = len(ds)
+    online = np.empty((T, 3))
+    step_t = np.empty(T)
+    covs = []
+    diag_rows = []
+    limit = spec.time_limit
+    cpu_t = np.empty(T)
+    for k, frame in enumerate(ds.frames()):
+        t1 = time.perf_counter()
+        c1 = time.process_time()  # the whole process: numba's worker threads included
+        online[k] = est.step(frame)
+        cpu_t[k] = time.process_time() - c1
+        step_t[k] = time.perf_counter() - t1
+        cov = est.covariance()
+        covs.append(cov)
+        d = dict(est.diagnostics)
+        d["t_step"] = step_t[k]
+        diag_rows.append(d)
+        if limit and time.perf_counter() - t_start > limit:
+            raise RunTimeout(f"time limit of {limit:g} s reached at frame {k + 1}/{T}")
+    if not np.isfinite(online).all():
+        raise FloatingPointError("estimator returned non-finite poses")
+    final = est.trajectory()
+    final = online if final is None else np.asarray(final, float)
+    rec["mapping_s"] = float(step_t.sum())
+    rec["cpu_s"] = float(cpu_t.sum())
+    # a filter that gates its updates says which frames it processed ("updated"); others process every one
+    processed = sum(1 for d in diag_rows if d.get("updated", True))
+    rec["processed_scans"] = int(processed)
+    rec["cpu_ms_per_scan"] = float(cpu_t.sum() / max(processed, 1) * 1e3)
+    rec["step_median_ms"] = float(np.median(step_t) * 1e3)
+    rec["step_max_ms"] = float(np.max(step_t) * 1e3)
+    payload["t"] = ds.t
+    payload["online"] = online
+    payload["final"] = final
+    payload["diagnostics"] = diag_rows
+    if ds.has_ground_truth:
+        payload["gt"] = ds.gt
+    out = RunOutput(spec, ds, final, online, covs, diag_rows, own_map=est.map(), about=est.summary())
+    rec.update(score(out))
+    payload.update(out.artefacts)
+    check_record(rec)

@@ -1,0 +1,76 @@
+"""Plugins (a user's estimators, optimisers, readers) and the code version that names a run's
+results: a hash of the code that decides them, plugin files included.
+"""
+from __future__ import annotations
+
+import functools
+import hashlib
+import sys
+from pathlib import Path
+
+from bench import PACKAGES_ROOT
+from bench.errors import ConfigError
+
+
+# the code and data that decide a run's result, relative to the installed packages' folder (a
+# checkout's root or site-packages): its hash is part of every run id
+_CODE_FILES = ("algorithms", "bench/data", "bench/run", "bench/score", "bench/schema.py", "bench/builtin/scenes")
+
+
+@functools.lru_cache(maxsize=1)
+def _plugin_source(p: str) -> Path | None:
+    """The file a plugin (a .py path or an importable module) is loaded from."""
+    if str(p).endswith(".py"):
+        return Path(p)
+    import importlib.util
+
+    try:
+        spec = importlib.util.find_spec(str(p))
+    except (ImportError, ValueError):
+        return None
+    return Path(spec.origin) if spec is not None and spec.origin else None
+
+
+def code_version(plugins: tuple = ()) -> str:
+    """Hash of the code and scene files that determine a run's result, and of the plugin files the
+    runs load (an edited plugin makes its runs new ones)."""
+    h = hashlib.sha1()
+    for plug in plugins:
+        f = _plugin_source(plug)
+        if f is not None and f.is_file():
+            h.update(b"plugin:" + f.name.encode())
+            h.update(f.read_bytes())
+    for rel in _CODE_FILES:
+        p = PACKAGES_ROOT / rel
+        files = sorted(p.rglob("*")) if p.is_dir() else [p]
+        for f in files:
+            if f.is_file() and f.suffix in (".py", ".toml", ".png") and "__pycache__" not in f.parts:
+                h.update(str(f.relative_to(PACKAGES_ROOT)).encode())
+                h.update(f.read_bytes())
+    return h.hexdigest()[:12]
+
+
+# ----------------------------------------------------------------------------- plugins
+def load_plugin(path_or_module: str):
+    """Import a user file or module that registers estimators or optimisers."""
+    import importlib
+    import importlib.util
+
+    p = Path(path_or_module)
+    if p.suffix == ".py":
+        if not p.exists():
+            raise ConfigError(f"{p}: plugin file not found")
+        target = p.resolve()
+        for mod in list(sys.modules.values()):  # already imported under its package name?
+            f = getattr(mod, "__file__", None)
+            if f and Path(f).resolve() == target:
+                return mod
+        name = "fsb_plugin_" + hashlib.sha1(str(target).encode()).hexdigest()[:8]
+        if name in sys.modules:
+            return sys.modules[name]
+        spec = importlib.util.spec_from_file_location(name, p)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        spec.loader.exec_module(mod)
+        return mod
+    return importlib.import_module(path_or_module)

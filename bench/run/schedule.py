@@ -1,0 +1,160 @@
+"""Running many specs: duplicates merged, finished runs skipped (or retried), cheapest first over
+a process pool or a dask cluster, each finished run stored at once.
+"""
+from __future__ import annotations
+
+import math
+import os
+import sys
+
+from bench.errors import BenchError, ConfigError
+from bench.run.execution import execute
+from bench.run.plugins import code_version, load_plugin
+from bench.run.store import ResultStore
+
+
+# ----------------------------------------------------------------------------- suites
+def _init_worker(threads, plugins):
+    try:
+        import numba
+
+        numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+    except Exception:
+        pass
+    for p in plugins:
+        load_plugin(p)
+
+
+FAILED_STATUSES = ("failed", "timeout", "damaged")
+
+
+def unique_specs(specs, plugins: tuple = ()) -> tuple[list, int]:
+    """The specs with duplicates (the same run id) merged, and how many were merged."""
+    cv = code_version(plugins)
+    seen, out = set(), []
+    for s in specs:
+        rid = s.run_id(cv)
+        if rid not in seen:
+            seen.add(rid)
+            out.append(s)
+    return out, len(specs) - len(out)
+
+
+def run_specs(specs, out, jobs: int | None = None, scheduler: str | None = None, progress: bool = True,
+              plugins: tuple = (), retry_failed: bool = False) -> dict:
+    """Run the specs not yet in ``out``; returns counts. Finished runs are kept on any exit. A run
+    stored as failed, timed out or damaged counts as done (and is counted in ``failed_done``)
+    unless ``retry_failed``, which runs it again."""
+    store = ResultStore(out)
+    cv = code_version(plugins)
+    store.clean_stale()
+    status = store.statuses()
+    retry = {r for r, s in status.items() if s in FAILED_STATUSES} if retry_failed else set()
+    todo, seen = [], set()
+    failed_done = 0
+    for s in specs:
+        rid = s.run_id(cv)
+        if rid in seen:
+            continue
+        seen.add(rid)
+        if rid in status and rid not in retry:
+            failed_done += status[rid] in FAILED_STATUSES
+            continue
+        todo.append((rid, s))
+    todo.sort(key=lambda item: -_cost(item[1]))  # longest first: the pool's tail stays short
+    summary = {"total": len(seen), "duplicates": len(specs) - len(seen), "skipped_done": len(seen) - len(todo),
+               "failed_done": failed_done, "retried": sum(1 for rid, _ in todo if rid in retry),
+               "ok": 0, "failed": 0, "skipped": 0, "timeout": 0}
+    if not todo:
+        return summary
+    jobs = jobs or os.cpu_count() or 1
+    from tqdm import tqdm
+
+    tty = sys.stderr.isatty()
+    bar = tqdm(total=len(todo), disable=not progress, unit="run", dynamic_ncols=True, file=sys.stderr,
+               mininterval=0.5 if tty else 10.0)
+
+    def record(rid, spec, payload):
+        store.write(rid, spec, payload, code=cv)
+        st = payload["record"]["status"]
+        summary[st] = summary.get(st, 0) + 1
+        bar.update(1)
+        bar.set_postfix(failed=summary["failed"] + summary["timeout"], ok=summary["ok"])
+
+    try:
+        if scheduler:
+            _run_dask(todo, scheduler, record, plugins)
+        elif jobs == 1:
+            for rid, spec in todo:
+                record(rid, spec, execute(spec, plugins=plugins))
+        else:
+            _run_pool(todo, jobs, record, plugins)
+    finally:
+        bar.close()
+    return summary
+
+
+_FRAMES: dict = {}
+
+
+def _cost(spec) -> float:
+    """A rough relative cost of a run (frames x particles) for scheduling longest runs first."""
+    d = spec.data
+    if d.ref not in _FRAMES:
+        n = 1000.0
+        if d.kind == "scene":
+            try:
+                from bench.data.scene import load_scene
+
+                n = float(load_scene(d.ref).steps + 1)
+            except BenchError:
+                pass
+        elif d.kind == "log":
+            n = 10000.0
+        _FRAMES[d.ref] = n
+    frames = min(_FRAMES[d.ref], d.max_frames or math.inf)
+    particles = dict(spec.params).get("particles", 1)
+    try:
+        particles = float(particles)
+    except (TypeError, ValueError):
+        particles = 1.0
+    return frames * max(particles, 1.0)
+
+
+def _run_pool(todo, jobs, record, plugins):
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    threads = max(1, (os.cpu_count() or 1) // jobs)
+    ex = ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"), initializer=_init_worker,
+                             initargs=(threads, tuple(plugins)))
+    try:
+        futs = {ex.submit(execute, spec, None, tuple(plugins)): (rid, spec) for rid, spec in todo}
+        for f in as_completed(futs):
+            rid, spec = futs[f]
+            record(rid, spec, f.result())
+    except BaseException:
+        ex.shutdown(wait=False, cancel_futures=True)
+        raise
+    ex.shutdown()
+
+
+def _run_dask(todo, address, record, plugins):
+    try:
+        from distributed import Client, as_completed
+    except ImportError as e:  # pragma: no cover
+        raise ConfigError(f"dask.distributed is needed for --scheduler ({e})") from None
+    client = address if hasattr(address, "submit") else Client(address)
+    try:
+        futs = []
+        index = {}
+        for rid, spec in todo:
+            f = client.submit(execute, spec, 1, tuple(plugins), pure=False, key=f"fsb-{rid}")
+            futs.append(f)
+            index[f.key] = (rid, spec)
+        for f in as_completed(futs):
+            rid, spec = index[f.key]
+            record(rid, spec, f.result())
+    finally:
+        if not hasattr(address, "submit"):
+            client.close()

@@ -1,0 +1,148 @@
+"""The result store: ``<out>/runs/<run_id>/`` with ``record.json`` and the run's artefacts, written
+atomically (a temporary folder moved into place), and loading it as one table.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from bench.errors import BenchError
+from bench.run.plugins import code_version
+
+
+# ----------------------------------------------------------------------------- storage
+def _clean(v):
+    if isinstance(v, (np.floating,)):
+        v = float(v)
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, (np.bool_,)):
+        return bool(v)
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, tuple):
+        return list(v)
+    return v
+
+
+class ResultStore:
+    """A results folder: ``runs/<run_id>/`` per finished run (see the module doc)."""
+
+    def __init__(self, root):
+        self.root = Path(root)
+        self.runs = self.root / "runs"
+
+    def done(self) -> set[str]:
+        if not self.runs.exists():
+            return set()
+        return {p.parent.name for p in _records(self.runs)}
+
+    def statuses(self) -> dict[str, str]:
+        """Run id -> status of every stored run; 'damaged' where its record cannot be read."""
+        out = {}
+        for p in _records(self.runs) if self.runs.exists() else ():
+            try:
+                out[p.parent.name] = str(json.loads(p.read_text()).get("status", "damaged"))
+            except (OSError, ValueError):
+                out[p.parent.name] = "damaged"
+        return out
+
+    def clean_stale(self) -> int:
+        """Remove the half-written run folders of writers that no longer exist (a run killed
+        between writing its files and moving them into place); returns how many."""
+        n = 0
+        for tmp in self.runs.glob(".tmp-*") if self.runs.exists() else ():
+            try:
+                pid = int(tmp.name.rsplit("-", 1)[1])
+            except (IndexError, ValueError):
+                continue
+            if not _alive(pid):
+                shutil.rmtree(tmp, ignore_errors=True)
+                n += 1
+        return n
+
+    def write(self, run_id: str, spec, payload: dict, code: str | None = None):
+        from bench.data.formats import write_map, write_tum
+
+        rec = dict(payload["record"])
+        rec["run_id"] = run_id
+        rec["code_version"] = code or code_version()
+        rec["spec"] = json.dumps({**asdict(spec), "params": [list(p) for p in spec.params]}, default=str)
+        self.runs.mkdir(parents=True, exist_ok=True)
+        tmp = self.runs / f".tmp-{run_id}-{os.getpid()}"
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir()
+        if "final" in payload:
+            write_tum(tmp / "trajectory.tum", payload["t"], payload["final"])
+            write_tum(tmp / "online.tum", payload["t"], payload["online"])
+            rec["trajectory_file"] = f"runs/{run_id}/trajectory.tum"
+        if "gt" in payload:
+            write_tum(tmp / "ground_truth.tum", payload["t"], payload["gt"])
+        if "map" in payload:
+            write_map(tmp / "map", *payload["map"])
+            rec["map_file"] = f"runs/{run_id}/map.yaml"
+        if "own_map" in payload:
+            write_map(tmp / "own_map", *payload["own_map"])
+            rec["own_map_file"] = f"runs/{run_id}/own_map.yaml"
+        if payload.get("diagnostics"):
+            import pandas as pd
+
+            pd.DataFrame(payload["diagnostics"]).to_csv(tmp / "diagnostics.csv", index_label="frame")
+            rec["diagnostics_file"] = f"runs/{run_id}/diagnostics.csv"
+        if payload.get("traceback"):
+            (tmp / "traceback.txt").write_text(payload["traceback"])
+        with open(tmp / "record.json", "w") as fh:
+            json.dump({k: _clean(v) for k, v in rec.items()}, fh, indent=1, default=str)
+            fh.flush()
+            os.fsync(fh.fileno())
+        final = self.runs / run_id
+        if final.exists():
+            shutil.rmtree(final)
+        os.replace(tmp, final)
+
+    def load(self):
+        return load_results(self.root)
+
+
+def _records(runs: Path):
+    """record.json of every finished run: a run folder, not a writer's hidden temporary one."""
+    return sorted(p for p in runs.glob("*/record.json") if not p.parent.name.startswith("."))
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def load_results(root):
+    """All runs of a results folder as one pandas DataFrame, one flat row per run."""
+    import pandas as pd
+
+    root = Path(root)
+    if root.is_file() and root.suffix == ".csv":
+        return pd.read_csv(root)
+    runs = root / "runs"
+    if not runs.exists():
+        raise BenchError(f"{root}: no results here (expected a runs/ folder)")
+    rows = []
+    for p in _records(runs):
+        try:
+            rows.append(json.loads(p.read_text()))
+        except (json.JSONDecodeError, OSError) as e:
+            raise BenchError(f"{p}: damaged record ({e})") from None
+    df = pd.DataFrame(rows)
+    df.attrs["root"] = str(root)
+    return df
