@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+from algorithms import ESTIMATORS
 from bench.errors import DatasetError
 from bench.data.rosbag import read_rosbag, write_rosbag2
 from conftest import run_cli
@@ -220,3 +221,30 @@ def test_evaluate_scores_a_slam_systems_tf_in_a_bag_against_our_ground_truth(tmp
     assert res["poses"] == len(ds) and res["ate"]["rmse"] < 1e-6
     rc, out, err = run_cli(capsys, "evaluate", ref, ref, "--json")  # a bag with no map frame: its /ground_truth
     assert rc == 0 and __import__("json").loads(out)["ate"]["rmse"] < 1e-9
+
+
+def test_a_fixed_seed_run_on_the_bag_equals_the_log_run_where_their_numbers_agree(aces_pair):
+    """The bag and the CARMEN log differ in two documented ways: 136 odometry readings (the log's
+    laser lines carry the odometry message received last, the bag keeps only stamps) and the beam
+    angles (the bag's angle_min / angle_increment are float32: 1.7e-7 rad), and the map grid
+    follows from the odometry's extent. With those numbers the same, a fixed-seed fastslam run
+    scores the same relation error to 1e-9: the ranges (float32), stamps, relation matches and every
+    other step of the pipeline agree."""
+    import dataclasses
+
+    from bench.score.metrics import relation_error
+
+    bag, b, c = aces_pair
+    n = 600
+    c, b = c.truncated(n), b.truncated(n)
+    same = dataclasses.replace(b, odom=c.odom, lidar=c.lidar, map_spec=c.map_spec)
+
+    def err(ds):
+        est = ESTIMATORS.create("fastslam")
+        est.reset(ds.setup(), np.random.default_rng(np.random.SeedSequence([0, 0xE57])))
+        for f in ds.frames():
+            est.step(f)
+        return relation_error(est.trajectory(), ds.relations)["rel_trans_mean"]
+
+    e_log, e_bag = err(c), err(same)
+    assert abs(e_log - e_bag) <= 1e-9, (e_log, e_bag)
