@@ -10,6 +10,7 @@ memory); the harness reads nothing else of an estimator's internals.
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -137,3 +138,24 @@ def weigh_and_resample(logw: np.ndarray, threshold: float, rng: np.random.Genera
         idx = low_variance(w, float(rng.random()))
         return WeightUpdate(w, ess, best, idx, idx, int(len(np.unique(idx))), np.zeros(n), int(np.argmax(idx == best)))
     return WeightUpdate(w, ess, best, None, np.arange(n), n, np.log(np.maximum(w, 1e-300)), best)
+
+
+def optimiser_move(optimiser, pred, fitness, lo, hi, rng, correct_weights=False, prev=None, o0=None, o1=None,
+                   alphas=None):
+    """The pose-optimiser move both FastSLAM estimators make before their update: move the swarm of
+    predicted poses ``pred`` (N, 3) toward a higher ``fitness`` inside [lo, hi]. Returns (moved poses,
+    log-weight increment or None, diagnostics). With ``correct_weights`` the increment is
+    log p(moved | prev, u) - log p(pred | prev, u) (odometry increment o0 -> o1, noise ``alphas``),
+    which keeps the weights those of the motion-model proposal the move replaced."""
+    from .kernels.motion import log_motion_density_batch
+
+    t1 = time.perf_counter()
+    res = optimiser.optimise(pred, fitness, lo, hi, rng)
+    moved = np.ascontiguousarray(res.poses, dtype=float)
+    diag = dict(fit_before_best=float(np.max(res.fitness_before)), fit_before_mean=float(np.mean(res.fitness_before)),
+                fit_after_best=float(np.max(res.fitness_after)), fit_after_mean=float(np.mean(res.fitness_after)),
+                opt_evaluations=res.evaluations, t_optimiser=time.perf_counter() - t1)
+    dlogw = None
+    if correct_weights:
+        dlogw = log_motion_density_batch(prev, moved, o0, o1, alphas) - log_motion_density_batch(prev, pred, o0, o1, alphas)
+    return moved, dlogw, diag

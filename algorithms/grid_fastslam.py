@@ -26,9 +26,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .base import Estimator, MapEstimate, ancestral_path, weigh_and_resample
+from .base import Estimator, MapEstimate, ancestral_path, optimiser_move, weigh_and_resample
 from .kernels import scoring as sc
-from .kernels.motion import log_motion_density_batch, sample_motion
+from .kernels.motion import sample_motion
 from .registry import ESTIMATORS, OPTIMISERS
 from .tilemaps import TiledMaps
 from .types import Frame, Setup
@@ -262,16 +262,11 @@ class GridFastSLAM(Estimator):
         pred = sample_motion(prev, o0, o1, self.alphas, rng.standard_normal((N, 3)))
         moved = pred
         if c.optimiser != "none":
-            t1 = time.perf_counter()
-            fit = self._fitness(ranges)
-            res = self.optimiser.optimise(pred, fit, self.lo, self.hi, rng)
-            moved = np.ascontiguousarray(res.poses, dtype=float)
-            diag.update(fit_before_best=float(np.max(res.fitness_before)), fit_before_mean=float(np.mean(res.fitness_before)),
-                        fit_after_best=float(np.max(res.fitness_after)), fit_after_mean=float(np.mean(res.fitness_after)),
-                        opt_evaluations=res.evaluations, t_optimiser=time.perf_counter() - t1)
-            if c.correct_weights:
-                self.logw += log_motion_density_batch(prev, moved, o0, o1, self.alphas) - \
-                    log_motion_density_batch(prev, pred, o0, o1, self.alphas)
+            moved, dlogw, od = optimiser_move(self.optimiser, pred, self._fitness(ranges), self.lo, self.hi, rng,
+                                              c.correct_weights, prev, o0, o1, self.alphas)
+            diag.update(od)
+            if dlogw is not None:
+                self.logw += dlogw
         maps = self.maps
         if c.match:
             matched, _, frac = sc.scan_match(maps.pool, maps.table, moved, ranges, self.ca, self.sa, self.bidx,

@@ -14,9 +14,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .base import Estimator, MapEstimate, ancestral_path, weigh_and_resample
+from .base import Estimator, MapEstimate, ancestral_path, optimiser_move, weigh_and_resample
 from .kernels.landmarks import score_landmark_poses, update_landmarks
-from .kernels.motion import log_motion_density_batch, sample_motion
+from .kernels.motion import sample_motion
 from .registry import ESTIMATORS, OPTIMISERS
 from .types import Frame, Setup
 
@@ -111,13 +111,11 @@ class LandmarkFastSLAM(Estimator):
             prev = self.poses
             new = sample_motion(prev, o0, o1, self.alphas, self.rng.standard_normal((N, 3)))
             if c.optimiser != "none" and len(sight):
-                res = self.optimiser.optimise(new, self._fitness(sight), self.lo, self.hi, self.rng)
-                moved = np.ascontiguousarray(res.poses, dtype=float)
-                diag.update(fit_before_best=float(np.max(res.fitness_before)), fit_before_mean=float(np.mean(res.fitness_before)),
-                            fit_after_best=float(np.max(res.fitness_after)), fit_after_mean=float(np.mean(res.fitness_after)))
-                if c.correct_weights:
-                    self.logw += log_motion_density_batch(prev, moved, o0, o1, self.alphas) - \
-                        log_motion_density_batch(prev, new, o0, o1, self.alphas)
+                moved, dlogw, od = optimiser_move(self.optimiser, new, self._fitness(sight), self.lo, self.hi, self.rng,
+                                                  c.correct_weights, prev, o0, o1, self.alphas)
+                diag.update(od)
+                if dlogw is not None:
+                    self.logw += dlogw
                 new = moved
         if len(sight):
             self.logw += update_landmarks(new, self.mu, self.sig, self.seen, self.count, sight, self.qr, self.qb,

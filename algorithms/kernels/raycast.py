@@ -39,6 +39,16 @@ def dda_init(px, py, ca, sa):
 
 
 @njit(cache=True, inline="always")
+def dda_step(i, j, step_i, step_j, tmx, tmy, tdx, tdy):
+    """One step of the traversal into the next cell: (t at the crossed boundary, i, j, tmx, tmy).
+    The ray casts use it; the map-update kernels (``tilemap``) step inline because they walk runs
+    of cells within one tile."""
+    if tmx < tmy:
+        return tmx, i, j + step_j, tmx + tdx, tmy
+    return tmy, i + step_i, j, tmx, tmy + tdy
+
+
+@njit(cache=True, inline="always")
 def _cast_one(occ, ox, oy, res, x, y, ca, sa, max_range):
     rows, cols = occ.shape
     px = (x - ox) / res
@@ -52,14 +62,7 @@ def _cast_one(occ, ox, oy, res, x, y, ca, sa, max_range):
     maxc = max_range / res
     i, j, step_i, step_j, tmx, tmy, tdx, tdy = dda_init(px, py, ca, sa)
     while True:
-        if tmx < tmy:
-            t = tmx
-            j += step_j
-            tmx += tdx
-        else:
-            t = tmy
-            i += step_i
-            tmy += tdy
+        t, i, j, tmx, tmy = dda_step(i, j, step_i, step_j, tmx, tmy, tdx, tdy)
         if t >= maxc:
             return max_range
         if i < 0 or j < 0 or i >= rows or j >= cols:

@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit, prange
 
 from .motion import _wrap, decompose, log_motion_density, motion_stds
-from .raycast import dda_init
+from .raycast import dda_init, dda_step
 from .tilemap import HITS, LOGODDS, SUM_X, SUM_Y, TILE_MASK, TILE_SHIFT, tile_get
 
 # indices into the model parameter array
@@ -44,14 +44,7 @@ def _cast_tiles(pool, table, p, x, y, c, s, mp):
         return 0.0
     maxc = max_range / res
     while True:
-        if tmx < tmy:
-            t = tmx
-            j += step_j
-            tmx += tdx
-        else:
-            t = tmy
-            i += step_i
-            tmy += tdy
+        t, i, j, tmx, tmy = dda_step(i, j, step_i, step_j, tmx, tmy, tdx, tdy)
         if t >= maxc:
             return max_range
         if i < -1 or j < -1 or i > rows or j > cols:
