@@ -22,7 +22,7 @@ def collect(source) -> tuple[pd.DataFrame, dict]:
                     rid, _, name = k.partition("/")
                     series.setdefault(rid, {})[name] = z[k]
         return df, series
-    from bench.run import load_results
+    from bench.run.store import load_results  # the store only: a report never runs anything
 
     df = load_results(src)
     if df.empty:

@@ -11,11 +11,19 @@ running again skips what is done and re-runs what the code change may have chang
 The modules follow a run: ``specs`` (suite files -> RunSpec), ``plugins`` (user code and the code
 version), ``execution`` (one run), ``store`` (the result store), ``schedule`` (many runs).
 """
-from bench.run.execution import RunTimeout, execute, open_run_dataset, warm_up
-from bench.run.plugins import code_version, load_plugin
-from bench.run.schedule import FAILED_STATUSES, run_specs, unique_specs
-from bench.run.specs import DataSpec, RunSpec, Suite, load_suite
-from bench.run.store import ResultStore, load_results
+import importlib
 
-__all__ = ["execute", "open_run_dataset", "warm_up", "RunTimeout", "code_version", "load_plugin", "run_specs",
-           "unique_specs", "FAILED_STATUSES", "load_suite", "Suite", "RunSpec", "DataSpec", "ResultStore", "load_results"]
+_WHERE = {
+    "execute": "execution", "open_run_dataset": "execution", "warm_up": "execution", "RunTimeout": "execution",
+    "code_version": "plugins", "load_plugin": "plugins",
+    "run_specs": "schedule", "unique_specs": "schedule", "FAILED_STATUSES": "schedule",
+    "load_suite": "specs", "Suite": "specs", "RunSpec": "specs", "DataSpec": "specs",
+    "ResultStore": "store", "load_results": "store",
+}
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name):  # lazy (PEP 562): importing the store does not import execution or scheduling
+    if name in _WHERE:
+        return getattr(importlib.import_module(f"bench.run.{_WHERE[name]}"), name)
+    raise AttributeError(f"module 'bench.run' has no attribute {name!r}")
