@@ -119,7 +119,6 @@ class Setup:
     lidar: LidarSpec | None = None
     landmark_sensor: LandmarkSensorSpec | None = None
     motion_alphas: tuple[float, float, float, float] = (0.005, 0.005, 0.01, 0.01)
-    provides: frozenset = frozenset({"odometry"})
     n_landmarks: int = 0  # upper bound on landmark ids + 1 where known (0: unknown)
     recorded: bool = False  # a real recording (laser log, bag), not a simulation: estimators pick their defaults for real data
 
@@ -134,4 +133,3 @@ class Frame:
     ranges: np.ndarray | None = None  # (B,) LiDAR ranges, >= max_range = no return
     sightings: np.ndarray | None = None  # (K, 3): landmark id, range (m), bearing (rad)
     gt: np.ndarray | None = None  # (3,) ground-truth pose where known
-    extra: dict = field(default_factory=dict)

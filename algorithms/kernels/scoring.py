@@ -23,8 +23,8 @@ from .raycast import dda_init, dda_step
 from .tilemap import HITS, LOGODDS, SUM_X, SUM_Y, TILE_MASK, TILE_SHIFT, tile_get
 
 # indices into the model parameter array
-OX, OY, RES, ROWS, COLS, MAXR, MINR, SIGMA, ZHIT, ZRAND, WIN, MODEL, ZSHORT, LSHORT, ZMAX, GAIN, SUBCELL, FRONT = range(18)
-N_PARAMS = 18
+OX, OY, RES, ROWS, COLS, MAXR, MINR, SIGMA, ZHIT, ZRAND, WIN, MODEL, ZSHORT, LSHORT, GAIN, SUBCELL, FRONT = range(17)
+N_PARAMS = 17
 MODEL_FIELD = 0
 MODEL_BEAM = 1
 _FAR = 1e30  # 'no occupied cell in the window' (finite: these kernels use fastmath)

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from algorithms.types import LidarSpec, MapSpec
+from algorithms.types import LidarSpec, MapSpec, wrap_angle
 
 from bench.data.dataset import Dataset
 from bench.errors import DatasetError, located
@@ -154,7 +154,7 @@ def read_carmen(path, resolution: float = 0.05, max_range: float | None = None, 
     ranges = np.minimum(ranges, mr)
     lidar = LidarSpec(angles=angles, max_range=mr, min_range=0.0, range_sigma=0.01)
     odom = np.array(odom, float)
-    odom[:, 2] = (odom[:, 2] + math.pi) % (2 * math.pi) - math.pi
+    odom[:, 2] = wrap_angle(odom[:, 2])  # (-pi, pi], as algorithms.types promises
     lo = odom[:, :2].min(axis=0) - map_margin
     hi = odom[:, :2].max(axis=0) + map_margin
     shape = (int(math.ceil((hi[1] - lo[1]) / resolution)), int(math.ceil((hi[0] - lo[0]) / resolution)))

@@ -165,7 +165,6 @@ class Dataset:
             lidar=self.lidar if self.has_scans else None,
             landmark_sensor=self.landmark_sensor if self.has_landmarks else None,
             motion_alphas=tuple(float(a) for a in self.alphas),
-            provides=self.provides(),
             n_landmarks=n_lm,
             recorded=self.recorded,
         )

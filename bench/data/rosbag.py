@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from algorithms.types import LidarSpec, MapSpec, se2_between, se2_compose
+from algorithms.types import LidarSpec, MapSpec, se2_between, se2_compose, wrap_angle
 
 from bench.data.dataset import Dataset
 from bench.errors import DatasetError, located
@@ -96,7 +96,7 @@ def _interp_pose(ts, poses, t):
     x = np.interp(t, ts, poses[:, 0])
     y = np.interp(t, ts, poses[:, 1])
     a = np.interp(t, ts, th)
-    return np.column_stack([x, y, (a + math.pi) % (2 * math.pi) - math.pi])
+    return np.column_stack([x, y, wrap_angle(a)])
 
 
 def read_rosbag(path, scan_topic: str | None = None, odom_topic: str | None = None, relations="auto", gt=None,

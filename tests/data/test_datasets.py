@@ -176,3 +176,16 @@ def test_a_new_format_is_one_registered_reader(tmp_path, capsys):
     # an option the reader does not take is refused in one line
     rc, out, err = run_cli(capsys, "info", log, "--scan-topic", "/scan")
     assert rc == 2 and "--scan-topic do not apply to a test log (.npzlog)" in err
+
+
+def test_carmen_headings_are_wrapped_as_the_types_promise(tmp_path):
+    """(-pi, pi], as algorithms.types.wrap_angle: a heading of exactly -pi reads as +pi."""
+    import math
+
+    from bench.data.carmen import read_carmen
+
+    log = tmp_path / "w.log"
+    pi = repr(-math.pi)
+    log.write_text("".join(f"FLASER 2 1.0 1.0 {k * 0.1} 0 {pi} {k * 0.1} 0 {pi} {k}.0 h {k}.0\n" for k in range(3)))
+    ds = read_carmen(log, relations=None)
+    assert len(ds) == 3 and (ds.odom[:, 2] == math.pi).all()
