@@ -118,10 +118,11 @@ def bag_opts(sp):
     sp.add_argument("--scan-topic", help="ROS bags: the sensor_msgs/LaserScan topic (default: the only one)")
     sp.add_argument("--odom-topic", help="ROS bags: the nav_msgs/Odometry topic (default: the only one; none: /tf)")
     sp.add_argument("--gt", help="ROS bags: ground truth as a TUM trajectory, associated to the scans by timestamp")
+    sp.add_argument("--relations", help="logs and bags: a Kuemmerle relations file (default: <stem>.relations beside it)")
 
 
 def _bag_kwargs(args) -> dict:
-    return {k: getattr(args, k) for k in ("scan_topic", "odom_topic", "gt") if getattr(args, k, None)}
+    return {k: getattr(args, k) for k in ("scan_topic", "odom_topic", "gt", "relations") if getattr(args, k, None)}
 
 
 def build_parser() -> argparse.ArgumentParser:

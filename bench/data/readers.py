@@ -93,8 +93,10 @@ def _builtin():
     builtin = [
         Reader("npz", "a dataset .npz (fastslam-bench export)", lambda p: p.suffix == ".npz", read_npz, kind="file",
                noun="dataset file"),
-        Reader("carmen", "a CARMEN log (.log/.clf/.carmen, optionally .gz)", is_log, read_carmen, noun="log file"),
+        Reader("carmen", "a CARMEN log (.log/.clf/.carmen, optionally .gz)", is_log, read_carmen, options=("relations",),
+               path_options=("relations",), noun="log file"),
         Reader("rosbag", f"a ROS bag ({', '.join(BAG_SUFFIXES)} or a ROS 2 bag folder)", is_bag, read_rosbag,
-               options=("scan_topic", "odom_topic", "gt"), path_options=("gt",), folder=True, noun="bag"),
+               options=("scan_topic", "odom_topic", "gt", "relations"), path_options=("gt", "relations"), folder=True,
+               noun="bag"),
     ]
     READERS[:0] = [b for b in builtin if not any(r.name == b.name for r in READERS)]

@@ -248,3 +248,27 @@ def test_a_fixed_seed_run_on_the_bag_equals_the_log_run_where_their_numbers_agre
 
     e_log, e_bag = err(c), err(same)
     assert abs(e_log - e_bag) <= 1e-9, (e_log, e_bag)
+
+
+def test_relations_from_anywhere_for_a_bag_and_a_log(aces_pair, tmp_path, capsys):
+    """--relations (and the suite key) names a relations file that does not sit beside the data."""
+    import json
+    import shutil
+
+    bag, b, _ = aces_pair
+    moved = tmp_path / "elsewhere" / "truth.txt"
+    moved.parent.mkdir()
+    shutil.copy(bag.with_suffix(".relations"), moved)
+    lone = tmp_path / "lone.bag"
+    lone.symlink_to(bag)  # no lone.relations beside it
+    rc, out, err = run_cli(capsys, "info", lone, "--json")
+    assert rc == 0 and json.loads(out).get("relations", 0) in (0, None)
+    rc, out, err = run_cli(capsys, "info", lone, "--relations", moved, "--json")
+    assert rc == 0, err
+    assert json.loads(out)["relations"] == len(b.relations)
+    rc, out, err = run_cli(capsys, "slam", lone, "-e", "odometry", "--relations", moved, "--max-frames", "400",
+                           "-o", tmp_path / "s", "--json")
+    assert rc == 0, err
+    assert json.loads(out)["rel_trans_mean"] > 0
+    rc, out, err = run_cli(capsys, "info", lone, "--relations", tmp_path / "missing.relations")
+    assert rc == 2 and "relations file not found" in err and len(err.strip().splitlines()) == 1
