@@ -36,7 +36,7 @@ class Column:
 
 
 _C = Column
-COLUMNS: tuple[Column, ...] = (
+COLUMNS: list[Column] = [
     # what ran
     _C("suite", "suite", type=str), _C("experiment", "experiment", type=str), _C("run", "run", type=str),
     _C("estimator", "estimator", type=str), _C("params", "parameters (JSON)", type=str),
@@ -92,8 +92,21 @@ COLUMNS: tuple[Column, ...] = (
     _C("trajectory_file", "trajectory (TUM)", group="artefact", type=str), _C("map_file", "map (YAML + PGM)", group="artefact", type=str),
     _C("own_map_file", "estimator's own map", group="artefact", type=str),
     _C("diagnostics_file", "per-step diagnostics (CSV)", group="artefact", type=str),
-)
+]
 BY_KEY: dict[str, Column] = {c.key: c for c in COLUMNS}
+
+
+def add_column(col: Column) -> Column:
+    """Declare a new record column (a plugin's metric, with its scorer in ``bench.score.scoring``).
+    Declaring the same column again is a no-op; another column under a taken key is an error."""
+    old = BY_KEY.get(col.key)
+    if old is not None:
+        if old == col:
+            return old
+        raise KeyError(f"result column {col.key!r} is already declared ({old.label})")
+    COLUMNS.append(col)
+    BY_KEY[col.key] = col
+    return col
 PARAM_PREFIX = "p_"
 
 

@@ -36,6 +36,10 @@ SCORERS: list[Scorer] = []
 
 
 def scorer(fn: Scorer) -> Scorer:
+    """Register a scorer. The same function loaded again (a plugin file loaded by path and then
+    imported) replaces itself instead of scoring twice."""
+    key = (fn.__qualname__, fn.__code__.co_filename)
+    SCORERS[:] = [f for f in SCORERS if (f.__qualname__, f.__code__.co_filename) != key]
     SCORERS.append(fn)
     return fn
 

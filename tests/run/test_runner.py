@@ -355,3 +355,33 @@ def test_an_install_outside_the_checkout_has_its_scenes_and_suites(tmp_path):
     root, scenes, runs, cache = json.loads(out.strip().splitlines()[-1])
     assert root == "None" and {"scene_1", "scene_2", "scene_3"} <= set(scenes) and runs > 0
     assert cache == str(tmp_path / "xdg" / "fastslam-bench") and any((tmp_path / "xdg" / "fastslam-bench").iterdir())
+
+
+@pytest.fixture
+def restore_scorers():
+    """A plugin's scorer and column stay registered in this process: take them out afterwards."""
+    from bench import schema
+    from bench.score import scoring
+
+    scorers, columns, by_key = list(scoring.SCORERS), list(schema.COLUMNS), dict(schema.BY_KEY)
+    yield
+    scoring.SCORERS[:] = scorers
+    schema.COLUMNS[:] = columns
+    schema.BY_KEY.clear()
+    schema.BY_KEY.update(by_key)
+
+
+def test_a_new_metric_is_one_plugin_file(tmp_path, capsys, restore_scorers):
+    """A scorer and its schema row in a --plugin file: slam and run record it, with no edit in bench/."""
+    plugin = ROOT / "tests" / "plugins" / "path_length_metric.py"
+    rc, out, err = run_cli(capsys, "slam", "scene_1", "-e", "odometry", "--sensor", "sparse", "--max-frames", "30",
+                           "--plugin", plugin, "-o", tmp_path / "s", "--json")
+    assert rc == 0, err
+    assert 0.5 < json.loads(out)["path_length_ratio"] < 1.5
+    suite = tmp_path / "m.toml"
+    suite.write_text('name = "m"\nseeds = [0, 1]\n[[experiment]]\nname = "e"\nscenes = ["scene_1"]\nsensor = "sparse"\n'
+                     'max_frames = 30\nestimators = ["odometry"]\n')
+    rc, out, err = run_cli(capsys, "run", suite, "-o", tmp_path / "res", "--no-report", "-q", "--jobs", "2", "--plugin", plugin)
+    assert rc == 0, err
+    df = load_results(tmp_path / "res")
+    assert len(df) == 2 and df["path_length_ratio"].between(0.5, 1.5).all()
