@@ -1,5 +1,8 @@
 """Exception types of the harness. Each carries a message a user can act on: the CLI prints it as
 one line and exits non-zero."""
+from __future__ import annotations
+
+from pathlib import Path
 
 
 class BenchError(Exception):
@@ -29,8 +32,6 @@ def located(path, field: str | None, message: str) -> str:
 def read_text(path, what: str, error: type = BenchError) -> str:
     """The text of ``path``; a one-line ``error`` naming it when it is missing, a folder, unreadable
     or not text (a PNG given where a suite or a log is expected)."""
-    from pathlib import Path
-
     p = Path(path)
     if not p.exists():
         raise error(located(p, None, f"{what} not found"))
@@ -44,11 +45,24 @@ def read_text(path, what: str, error: type = BenchError) -> str:
         raise error(located(p, None, f"cannot read the {what}: {e.strerror or e}")) from None
 
 
+def resolve_named_toml(name_or_path, folder: Path, what: str, error: type = BenchError) -> Path:
+    """A ``.toml`` path as given, or ``<folder>/<name>.toml`` for a built-in name; a one-line error
+    naming the known ones otherwise (``what``: "scene", "suite")."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        if not p.exists():
+            raise error(located(p, None, f"{what} file not found"))
+        return p
+    cand = folder / f"{name_or_path}.toml"
+    if not cand.exists():
+        known = ", ".join(sorted(q.stem for q in folder.glob("*.toml"))) or "none"
+        raise error(f"unknown {what} {str(name_or_path)!r} (known: {known}; or give a path to a .toml file)")
+    return cand
+
+
 def check_writable(path, what: str = "output folder") -> None:
     """Make sure ``path`` is (or can become) a folder this process can write, before any work is done."""
     import tempfile
-    from pathlib import Path
-
     p = Path(path)
     if p.exists() and not p.is_dir():
         raise ConfigError(located(p, None, f"is a file, expected an {what}"))

@@ -129,11 +129,6 @@ def short_header(key: str) -> str:
     return column(key).short_header
 
 
-def metrics(group: str | None = None) -> list[Column]:
-    """The metric columns (those with a better direction or a unit), in table order, optionally of one group."""
-    return [c for c in COLUMNS if c.group not in ("identity", "artefact") and (group is None or c.group == group)]
-
-
 def check_record(rec: dict) -> None:
     """Refuse a record key that is neither a column nor a parameter: a metric added without its row."""
     bad = sorted(k for k in rec if k not in BY_KEY and not k.startswith(PARAM_PREFIX))

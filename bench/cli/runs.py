@@ -107,16 +107,12 @@ def _spec_for(args):
     check_dataset_ref(ref)
     p = Path(ref)
     from bench.cli import _bag_kwargs
-    from bench.data.readers import reader_for
+    from bench.data.readers import check_options, reader_for
     from bench.data.sources import dataset_kind
 
     kind = dataset_kind(p)
-    opts = _bag_kwargs(args)
     reader = reader_for(p)
-    bad = [k for k in opts if reader is None or k not in reader.options]
-    if bad:
-        flags = ", ".join("--" + k.replace("_", "-") for k in bad)
-        raise ConfigError(f"{ref}: {flags} do not apply to {reader.description if reader else 'a simulated scene'}")
+    opts = check_options(ref, reader, _bag_kwargs(args), ConfigError)
     for k in (reader.path_options if reader else ()):
         if k in opts:
             opts[k] = str(Path(opts[k]).resolve())

@@ -62,16 +62,25 @@ def reader_options() -> set[str]:
     return {o for r in READERS for o in r.options}
 
 
+def check_options(ref, reader: Reader | None, options: dict, error: type = DatasetError) -> dict:
+    """The options that are set (not None), after refusing in one line any that ``reader`` (None:
+    a simulated scene) does not take."""
+    given = {k: v for k, v in options.items() if v is not None}
+    takes = reader.options if reader is not None else ()
+    bad = sorted(k for k in given if k not in takes)
+    if bad:
+        flag = lambda k: "--" + k.replace("_", "-")  # noqa: E731
+        what = reader.description if reader is not None else "a simulated scene"
+        raise error(f"{ref}: {', '.join(map(flag, bad))} do not apply to {what} "
+                    f"(its options: {', '.join(map(flag, takes)) or 'none'})")
+    return given
+
+
 def read(path, resolution: float = 0.05, **options):
     r = reader_for(path)
     if r is None:
         raise DatasetError(f"{path}: cannot tell the format: expected a scene .toml or one of: {formats()}")
-    bad = sorted(k for k, v in options.items() if v is not None and k not in r.options)
-    if bad:
-        flags = ", ".join("--" + k.replace("_", "-") for k in bad)
-        takes = ", ".join("--" + k.replace("_", "-") for k in r.options) if r.options else "none"
-        raise DatasetError(f"{path}: {flags} do not apply to {r.description} (its options: {takes})")
-    return r.read(Path(str(path)), resolution=resolution, **{k: v for k, v in options.items() if v is not None})
+    return r.read(Path(str(path)), resolution=resolution, **check_options(path, r, options))
 
 
 _LOADED = False

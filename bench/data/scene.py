@@ -17,7 +17,7 @@ import numpy as np
 from algorithms.types import MapSpec, wrap_angle
 
 from bench import BUILTIN
-from bench.errors import SceneError, located, read_text
+from bench.errors import SceneError, located, read_text, resolve_named_toml
 
 SCENE_KEYS = {"title", "description", "image", "size", "resolution", "origin", "start", "landmarks",
               "route", "motion", "sensor", "source"}
@@ -94,16 +94,7 @@ def list_scenes() -> list[str]:
 
 
 def resolve_scene_path(name_or_path: str | os.PathLike) -> Path:
-    p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
-        if not p.exists():
-            raise SceneError(located(p, None, "scene file not found"))
-        return p
-    cand = scenes_dir() / f"{name_or_path}.toml"
-    if not cand.exists():
-        known = ", ".join(list_scenes()) or "none"
-        raise SceneError(f"unknown scene {str(name_or_path)!r} (known: {known}; or give a path to a .toml file)")
-    return cand
+    return resolve_named_toml(name_or_path, scenes_dir(), "scene", SceneError)
 
 
 def is_scene_ref(name_or_path) -> bool:

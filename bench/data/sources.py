@@ -4,10 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from bench.data.carmen import is_log  # noqa: F401 - kept for callers of the old name
 from bench.data.dataset import Dataset
 from bench.errors import DatasetError
-from bench.data.readers import formats, read, reader_for
+from bench.data.readers import check_options, formats, read, reader_for
 from bench.data.scene import is_scene_ref, list_scenes
 from bench.data.simulate import dataset_for
 
@@ -56,12 +55,10 @@ def open_dataset(ref, seed: int = 0, sensor: str | None = None, noise: str | Non
     r = _check_kind(p)
     if r is not None:
         if not p.exists():
-            check_dataset_ref(ref)
+            raise DatasetError(f"{p}: {r.noun} not found")
         ds = read(p, resolution=resolution, **options)
     elif is_scene_ref(ref):
-        if any(v is not None for v in options.values()):
-            flags = ", ".join("--" + k.replace("_", "-") for k, v in options.items() if v is not None)
-            raise DatasetError(f"{ref}: {flags} do not apply to a simulated scene")
+        check_options(ref, None, options)
         ds = dataset_for(ref, seed=seed, sensor=sensor, noise=noise, odom_noise=odom_noise)
     else:
         raise DatasetError(f"{ref}: no such scene, dataset file or log (scenes: {', '.join(list_scenes())})")

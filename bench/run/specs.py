@@ -17,7 +17,7 @@ from pathlib import Path
 from algorithms import ESTIMATORS, RegistryError, instance_name
 
 from bench import BUILTIN, PROJECT_ROOT
-from bench.errors import ConfigError, located, read_text
+from bench.errors import ConfigError, located, read_text, resolve_named_toml
 from bench.data.scene import is_scene_ref
 from bench.data.sensors import NoiseModel
 
@@ -138,16 +138,7 @@ def parse_estimator(text: str) -> tuple[str, dict]:
 
 
 def resolve_suite_path(name_or_path) -> Path:
-    p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
-        if not p.exists():
-            raise ConfigError(located(p, None, "suite file not found"))
-        return p
-    cand = suites_dir() / f"{name_or_path}.toml"
-    if not cand.exists():
-        known = ", ".join(sorted(q.stem for q in suites_dir().glob("*.toml")))
-        raise ConfigError(f"unknown suite {str(name_or_path)!r} (known: {known}; or give a path to a .toml file)")
-    return cand
+    return resolve_named_toml(name_or_path, suites_dir(), "suite", ConfigError)
 
 
 def _as_list(v):
