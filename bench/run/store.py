@@ -128,7 +128,11 @@ def _alive(pid: int) -> bool:
 
 
 def load_results(root):
-    """All runs of a results folder as one pandas DataFrame, one flat row per run."""
+    """The runs of a results folder as one pandas DataFrame, one flat row per run spec.
+
+    A folder that holds one spec under several code versions (runs made before and after a code
+    change) gives the run of the current code version, else the newest one; the count of records
+    left out is ``df.attrs["superseded"]``. Statistics over seeds never see a run twice."""
     import pandas as pd
 
     root = Path(root)
@@ -137,12 +141,20 @@ def load_results(root):
     runs = root / "runs"
     if not runs.exists():
         raise BenchError(f"{root}: no results here (expected a runs/ folder)")
-    rows = []
+    current = code_version()
+    best: dict = {}  # spec -> (rank, record)
+    n = 0
     for p in _records(runs):
         try:
-            rows.append(json.loads(p.read_text()))
+            rec = json.loads(p.read_text())
+            rank = (rec.get("code_version") == current, p.stat().st_mtime)
         except (json.JSONDecodeError, OSError) as e:
             raise BenchError(f"{p}: damaged record ({e})") from None
-    df = pd.DataFrame(rows)
+        n += 1
+        key = rec.get("spec") or rec.get("run_id") or str(p)
+        if key not in best or rank > best[key][0]:
+            best[key] = (rank, rec)
+    df = pd.DataFrame([rec for _, rec in best.values()])
     df.attrs["root"] = str(root)
+    df.attrs["superseded"] = n - len(best)
     return df

@@ -385,3 +385,25 @@ def test_a_new_metric_is_one_plugin_file(tmp_path, capsys, restore_scorers):
     assert rc == 0, err
     df = load_results(tmp_path / "res")
     assert len(df) == 2 and df["path_length_ratio"].between(0.5, 1.5).all()
+
+
+def test_runs_of_an_older_code_version_are_superseded_not_counted_twice(tiny_suite, tmp_path):
+    """A results folder that kept a spec's run from before a code change loads that spec once: the
+    current code version's run (reports/paper once held 252 such duplicates beside 267 runs)."""
+    out = tmp_path / "res"
+    s = load_suite(tiny_suite)
+    specs = s.runs[:2]
+    run_specs(specs, out, jobs=1, progress=False)
+    fresh = load_results(out)
+    assert len(fresh) == 2 and fresh.attrs["superseded"] == 0
+    # the same specs as an older code version wrote them, with other numbers
+    for d in list((out / "runs").iterdir()):
+        old = out / "runs" / (d.name + "-old")
+        shutil.copytree(d, old)
+        rec = json.loads((old / "record.json").read_text())
+        rec.update(code_version="0ldc0de", run_id=old.name, ate_rmse=123.0)
+        (old / "record.json").write_text(json.dumps(rec))
+    df = load_results(out)
+    assert len(df) == 2 and df.attrs["superseded"] == 2
+    assert (df["code_version"] == code_version()).all() and (df["ate_rmse"] != 123.0).all()
+    assert sorted(df["run_id"]) == sorted(fresh["run_id"])
