@@ -61,14 +61,20 @@ def resolve_named_toml(name_or_path, folder: Path, what: str, error: type = Benc
 
 
 def check_writable(path, what: str = "output folder") -> None:
-    """Make sure ``path`` is (or can become) a folder this process can write, before any work is done."""
+    """Make sure ``path`` is a folder this process can write, or one it can create, before any work
+    is done; nothing is created (a refused run leaves no empty folder behind)."""
     import tempfile
     p = Path(path)
-    if p.exists() and not p.is_dir():
-        raise ConfigError(located(p, None, f"is a file, expected an {what}"))
+    probe = p
+    while not probe.exists():  # the nearest folder that exists must take the new one
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if probe.exists() and not probe.is_dir():
+        raise ConfigError(located(probe, None, f"is a file, expected a {what}" if probe == p
+                                  else f"is a file, so the {what} {p} cannot be made"))
     try:
-        p.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=p, prefix=".write-test-"):
+        with tempfile.NamedTemporaryFile(dir=probe, prefix=".write-test-"):
             pass
     except OSError as e:
         raise ConfigError(located(p, None, f"cannot write the {what}: {e.strerror or e}")) from None

@@ -86,7 +86,7 @@ COLUMNS: list[Column] = [
     _C("processed_scans", "processed scans", "", "", "cost", int),
     _C("cpu_ms_per_scan", "CPU per processed scan", "ms", "lower", "cost"),
     _C("step_median_ms", "step median", "ms", "lower", "cost"), _C("step_max_ms", "step max", "ms", "lower", "cost"),
-    _C("wall_s", "run wall time", "s", "lower", "cost"), _C("peak_rss_mb", "peak memory (process)", "MB", "lower", "cost"),
+    _C("wall_s", "run wall time", "s", "lower", "cost"), _C("run_peak_mb", "run peak memory (RSS above its start)", "MB", "lower", "cost"),
     _C("map_mb", "particle maps", "MB", "lower", "cost"),
     # artefacts beside the record
     _C("trajectory_file", "trajectory (TUM)", group="artefact", type=str), _C("map_file", "map (YAML + PGM)", group="artefact", type=str),

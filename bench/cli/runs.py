@@ -133,7 +133,7 @@ def _spec_for(args):
 SLAM_PRINTS = ("ate_rmse", "ate_se2_rmse", "ate_max", "final_error", "odom_final_error", "rpe_trans_rmse", "rpe_rot_rmse",
                "iou", "iou_tol1", "iou_own", "landmark_rmse", "nees_mean", "rel_trans_mean", "rel_trans_std", "rel_rot_mean",
                "rel_rot_std", "ess_frac_mean", "distinct_frac_mean", "resample_rate", "mapping_s", "cpu_ms_per_scan",
-               "step_median_ms", "step_max_ms", "peak_rss_mb", "map_mb")
+               "step_median_ms", "step_max_ms", "run_peak_mb", "map_mb")
 
 
 def cmd_slam(args):
@@ -143,8 +143,11 @@ def cmd_slam(args):
     spec = _spec_for(args)
     out = Path(args.output or f"results/slam/{spec.data.label}-{spec.estimator}-s{spec.seed}")
     check_writable(out, "results folder")
+    from bench.run.execution import open_run_dataset
+
+    ds = open_run_dataset(spec)  # a bad dataset is refused here, in one line, before a run is recorded
     print(f"running {spec.name} on {spec.data.label} (seed {spec.seed}) ...", file=sys.stderr)
-    payload = execute(spec, plugins=plugins)
+    payload = execute(spec, plugins=plugins, dataset=ds)
     rec = payload["record"]
     store = ResultStore(out)
     from bench.run import code_version

@@ -283,7 +283,9 @@ def render_report(results, out=None, title=None, suite_description: str = "") ->
     ok = df[df["status"] == "ok"]
     if "step_median_ms" in ok and not ok.empty:
         agg = dict(step_median_ms=("step_median_ms", "mean"), step_max_ms=("step_max_ms", "max"),
-                   mapping_s=("mapping_s", "mean"), peak_rss_mb=("peak_rss_mb", "max"))
+                   mapping_s=("mapping_s", "mean"))
+        if "run_peak_mb" in ok and pd.to_numeric(ok["run_peak_mb"], errors="coerce").notna().any():
+            agg["run_peak_mb"] = ("run_peak_mb", "max")  # older stores hold the worker's lifetime peak only: not shown
         if "cpu_s" in ok and pd.to_numeric(ok["cpu_s"], errors="coerce").notna().any():
             agg["cpu_s"] = ("cpu_s", "mean")
         g = ok.groupby(["dataset", "run"]).agg(**agg).reset_index()
@@ -291,7 +293,7 @@ def render_report(results, out=None, title=None, suite_description: str = "") ->
             g[c] = g[c].map(lambda v: f"{v:.3g}")
         doc.table(g.rename(columns={"step_median_ms": "step median (ms)", "step_max_ms": "step max (ms)",
                                     "mapping_s": "mapping time (s)", "cpu_s": "CPU time (s)",
-                                    "peak_rss_mb": "peak memory (MB, process)"}))
+                                    "run_peak_mb": "run peak memory (MB above its start)"}))
 
     md = out / "README.md"
     md.write_text(doc.markdown())

@@ -4,13 +4,13 @@ score it (``bench.score.scoring``). ``execute`` never raises: a failure is a rec
 from __future__ import annotations
 
 import json
-import resource
 import sys
 import time
 import traceback
 
 import numpy as np
 
+from bench.run.memory import RunPeakMemory
 from bench.run.plugins import load_plugin
 
 
@@ -62,8 +62,10 @@ def open_run_dataset(spec):
                         resolution=d.resolution, max_frames=d.max_frames, **dict(d.options))
 
 
-def execute(spec, threads: int | None = None, plugins: tuple = ()) -> dict:
-    """Run one spec; never raises: failures come back as a record with status 'failed'."""
+def execute(spec, threads: int | None = None, plugins: tuple = (), dataset=None) -> dict:
+    """Run one spec; never raises: failures come back as a record with status 'failed'. ``dataset``
+    is the spec's Dataset when the caller opened it already (``slam`` does, to refuse bad input
+    before a run starts)."""
     if threads:
         try:
             import numba
@@ -84,8 +86,10 @@ def execute(spec, threads: int | None = None, plugins: tuple = ()) -> dict:
         rec[f"p_{k}"] = v
     payload = {"record": rec}
     t_start = time.perf_counter()
+    memory = RunPeakMemory()
+    memory.start()
     try:
-        _execute(spec, rec, payload, t_start)
+        _execute(spec, rec, payload, t_start, dataset, memory)
     except RunTimeout as e:
         rec["status"] = "timeout"
         rec["error"] = str(e)
@@ -94,17 +98,19 @@ def execute(spec, threads: int | None = None, plugins: tuple = ()) -> dict:
         rec["error"] = f"{type(e).__name__}: {e}".splitlines()[0][:500]
         payload["traceback"] = traceback.format_exc()
     rec["wall_s"] = time.perf_counter() - t_start
-    rec["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    peak = memory.mb()
+    if peak is not None:
+        rec["run_peak_mb"] = peak
     return payload
 
 
-def _execute(spec, rec, payload, t_start):
+def _execute(spec, rec, payload, t_start, dataset, memory):
     from algorithms import ESTIMATORS
 
     from bench.schema import check_record
     from bench.score.scoring import RunOutput, score
 
-    ds = open_run_dataset(spec)
+    ds = open_run_dataset(spec) if dataset is None else dataset
     rec["dataset_name"] = ds.name
     rec["frames"] = len(ds)
     entry = ESTIMATORS.get(spec.estimator)
@@ -131,6 +137,7 @@ def _execute(spec, rec, payload, t_start):
         online[k] = est.step(frame)
         cpu_t[k] = time.process_time() - c1
         step_t[k] = time.perf_counter() - t1
+        memory.sample()
         cov = est.covariance()
         covs.append(cov)
         d = dict(est.diagnostics)

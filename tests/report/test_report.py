@@ -257,7 +257,7 @@ def test_a_noise_report_renders_the_curves_and_the_robustness_claims(tmp_path):
     df["run_id"] = [f"r{k}" for k in range(len(df))]
     df["experiment"] = "noise"
     df["ess_frac_mean"] = 0.3
-    for col in ("mapping_s", "cpu_s", "step_median_ms", "step_max_ms", "peak_rss_mb", "distinct_frac_mean", "resample_rate"):
+    for col in ("mapping_s", "cpu_s", "step_median_ms", "step_max_ms", "run_peak_mb", "distinct_frac_mean", "resample_rate"):
         df[col] = 1.0
     src = tmp_path / "src"
     src.mkdir()
