@@ -147,6 +147,9 @@ def cmd_slam(args):
 
     ds = open_run_dataset(spec)  # a bad dataset is refused here, in one line, before a run is recorded
     print(f"running {spec.name} on {spec.data.label} (seed {spec.seed}) ...", file=sys.stderr)
+    from bench.run.execution import warm_up
+
+    warm_up([spec], announce=True)  # only this estimator's kernels; says so when it compiles
     payload = execute(spec, plugins=plugins, dataset=ds)
     rec = payload["record"]
     store = ResultStore(out)

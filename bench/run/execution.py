@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import sys
+import threading
 import time
 import traceback
 
@@ -18,15 +19,29 @@ class RunTimeout(Exception):
     pass
 
 
-_WARM = False
+ANNOUNCE_AFTER_S = 1.5  # a warm-up longer than this is compiling, not loading from the cache: say so
+_WARM: set = set()  # the (estimator, parameters) configurations whose kernels this process has loaded
+
+# what warm_up(None) prepares: every built-in estimator family's kernels
+ALL_BUILTIN = (("fastslam", ()), ("fastslam-pso", ()), ("fastslam-de", ()), ("fastslam", (("model", "beam"),)),
+               ("fastslam-landmarks-pso", ()), ("odometry", ()))
 
 
-def warm_up():
-    """Load every compiled kernel once per process, so that no run's timing includes it."""
-    global _WARM
-    if _WARM:
+def _configs(specs) -> list:
+    """The distinct estimator configurations of ``specs``, the particle count left out (it does not
+    change which kernels are compiled)."""
+    return list(dict.fromkeys((s.estimator, tuple((k, v) for k, v in s.params if k != "particles")) for s in specs))
+
+
+def warm_up(specs=None, announce: bool = False):
+    """Compile (first use on an install) or load from numba's cache the kernels of the estimators
+    that ``specs`` use (every built-in family when None), once per process, so that no run's timing
+    includes it and nothing else is compiled. With ``announce``, a compile that takes a while says so
+    on stderr while it happens and how long it took."""
+    todo = [c for c in (ALL_BUILTIN if specs is None else _configs(specs)) if c not in _WARM]
+    if not todo:
         return
-    _WARM = True
+    _WARM.update(todo)
     from algorithms import ESTIMATORS
 
     from bench.data.simulate import simulate
@@ -35,22 +50,43 @@ def warm_up():
         print(f"warning: warm-up of {what} failed ({type(e).__name__}: {e}); its first run's time includes "
               "compiling its kernels", file=sys.stderr)
 
+    names = ", ".join(dict.fromkeys(name for name, _ in todo))
+    timer = None
+    if announce:
+        timer = threading.Timer(ANNOUNCE_AFTER_S, lambda: print(f"compiling the numba kernels of {names}: once per install "
+                                                   "(20 to 40 s on 2 cores), cached for "
+                                                   "later runs ...", file=sys.stderr, flush=True))
+        timer.daemon = True
+        timer.start()
+    t0 = time.perf_counter()
     try:
-        ds = simulate("scene_1", seed=0, sensor="sparse").truncated(4)
-    except Exception as e:  # noqa: BLE001 - a warm-up never stops a benchmark
-        warn("the kernels", e)
-        return
-    for name, params in (("fastslam", {"particles": 4}), ("fastslam-pso", {"particles": 4}), ("fastslam-de", {"particles": 4}),
-                         ("fastslam[model=beam]", {"particles": 4, "model": "beam"}), ("fastslam-landmarks-pso", {"particles": 4}),
-                         ("odometry", {})):
         try:
-            est = ESTIMATORS.create(name.split("[")[0], **params)
-            est.reset(ds.setup(), np.random.default_rng(0))
-            for f in ds.frames():
-                est.step(f)
-            est.map()
+            ds = simulate("scene_1", seed=0, sensor="sparse").truncated(4)
         except Exception as e:  # noqa: BLE001 - a warm-up never stops a benchmark
-            warn(name, e)
+            warn("the kernels", e)
+            return
+        for name, params in todo:
+            label = name + (f"[{', '.join(f'{k}={v}' for k, v in params)}]" if params else "")
+            try:
+                entry = ESTIMATORS.get(name)
+                if set(entry.cls.needs) - set(ds.provides()):
+                    continue  # the warm-up scene cannot feed it; its first run compiles what it needs
+                kw = dict(params)
+                if any(f.name == "particles" for f in entry.config_fields()):
+                    kw["particles"] = 4
+                est = ESTIMATORS.create(name, **kw)
+                est.reset(ds.setup(), np.random.default_rng(0))
+                for f in ds.frames():
+                    est.step(f)
+                est.map()
+            except Exception as e:  # noqa: BLE001 - a warm-up never stops a benchmark
+                warn(label, e)
+    finally:
+        if timer is not None:
+            timer.cancel()
+            took = time.perf_counter() - t0
+            if took > ANNOUNCE_AFTER_S:
+                print(f"kernels ready in {took:.0f} s", file=sys.stderr, flush=True)
 
 
 # ----------------------------------------------------------------------------- one run
@@ -75,7 +111,7 @@ def execute(spec, threads: int | None = None, plugins: tuple = (), dataset=None)
             pass
     for p in plugins:
         load_plugin(p)
-    warm_up()
+    warm_up([spec])
     rec = {
         "suite": spec.suite, "experiment": spec.experiment, "run": spec.name, "estimator": spec.estimator,
         "params": json.dumps(dict(spec.params), default=str), "dataset": spec.data.label, "dataset_kind": spec.data.kind,

@@ -210,6 +210,19 @@ def test_a_dataset_file_with_ranges_but_no_lidar_geometry(tmp_path, capsys, drop
     bad = tmp_path / "bad.npz"
     np.savez(bad, **arrays)
     one_line_error(capsys, "info", bad, match=[str(bad), drop, "missing array"])
+    out = tmp_path / "o"  # slam opens the dataset before the run: one line, exit 2, no failed record, no folder
+    one_line_error(capsys, "slam", bad, "-e", "fastslam", "-o", out, match=[str(bad), drop, "missing array"])
+    assert not out.exists()
+
+
+def test_an_output_folder_below_a_file_is_refused_and_nothing_is_created(tmp_path, capsys):
+    blocker = tmp_path / "taken"
+    blocker.write_text("a file")
+    one_line_error(capsys, "slam", "scene_1", "-e", "odometry", "--max-frames", "3", "-o", blocker / "sub" / "dir",
+                   match=[str(blocker), "cannot be made"])
+    fresh = tmp_path / "not" / "yet"
+    one_line_error(capsys, "slam", tmp_path / "missing.npz", "-e", "odometry", "-o", fresh, match=["missing.npz"])
+    assert not (tmp_path / "not").exists()  # the check made no folder for a run that was refused
 
 
 def test_a_suite_naming_a_missing_log_or_a_folder(tmp_path, capsys):

@@ -317,12 +317,40 @@ def test_a_failing_warm_up_says_so_and_does_not_stop(monkeypatch, capsys):
     def broken(name, **kw):
         raise RuntimeError("kernel did not compile")
 
-    monkeypatch.setattr(R, "_WARM", False)
+    monkeypatch.setattr(R, "_WARM", set())
     monkeypatch.setattr(ESTIMATORS, "create", broken)
     R.warm_up()
     err = capsys.readouterr().err
     assert "warning: warm-up of fastslam failed (RuntimeError: kernel did not compile)" in err
     assert err.count("warning: warm-up") == 6  # one line per estimator, and it went on to the next
+
+
+def test_the_warm_up_prepares_only_the_estimators_of_the_runs_and_says_when_it_compiles(monkeypatch, capsys):
+    import time
+
+    import bench.run.execution as R
+    from algorithms import ESTIMATORS
+    from bench.run.specs import DataSpec, RunSpec
+
+    made, real_create = [], ESTIMATORS.create
+
+    def slow_create(name, **kw):  # stands for a first compile
+        made.append((name, kw))
+        time.sleep(0.3)
+        return real_create(name, **kw)
+
+    monkeypatch.setattr(R, "_WARM", set())
+    monkeypatch.setattr(R, "ANNOUNCE_AFTER_S", 0.05)
+    monkeypatch.setattr(ESTIMATORS, "create", slow_create)
+    data = DataSpec("scene", "scene_1", "sparse", max_frames=5)
+    specs = [RunSpec("t", "t", "odometry", (), data, 0), RunSpec("t", "t", "fastslam-pso", (("particles", 30),), data, 0),
+             RunSpec("t", "t", "fastslam-pso", (("particles", 60),), data, 1)]
+    R.warm_up(specs, announce=True)
+    assert made == [("odometry", {}), ("fastslam-pso", {"particles": 4})]  # one per configuration, N left out
+    err = capsys.readouterr().err
+    assert "compiling the numba kernels of odometry, fastslam-pso" in err and "kernels ready in" in err
+    R.warm_up(specs[1:], announce=True)  # already prepared in this process: nothing again
+    assert len(made) == 2 and capsys.readouterr().err == ""
 
 
 def test_every_record_key_has_a_row_in_the_result_schema(tmp_path):
@@ -334,6 +362,7 @@ def test_every_record_key_has_a_row_in_the_result_schema(tmp_path):
     rec = execute(spec)["record"]
     assert rec["status"] == "ok", rec["error"]
     check_record(rec)
+    assert 0 <= rec["run_peak_mb"] < 200  # the run's own peak above its start, not the worker's ~200 MB lifetime
     assert header("ate_rmse") == "ATE RMSE (m)" and column("p_particles").label == "parameter particles"
     with pytest.raises(KeyError, match="without a row in bench.schema.COLUMNS: my_new_metric"):
         check_record({**rec, "my_new_metric": 1.0})
@@ -407,3 +436,21 @@ def test_runs_of_an_older_code_version_are_superseded_not_counted_twice(tiny_sui
     assert len(df) == 2 and df.attrs["superseded"] == 2
     assert (df["code_version"] == code_version()).all() and (df["ate_rmse"] != 123.0).all()
     assert sorted(df["run_id"]) == sorted(fresh["run_id"])
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="the run's peak memory is read from /proc")
+def test_run_peak_memory_is_the_runs_own_and_catches_a_freed_peak():
+    import numpy as np
+
+    from bench.run.memory import RunPeakMemory
+
+    big = np.ones(40_000_000 // 8)  # an earlier peak of 40 MB, freed: not this run's
+    del big
+    m = RunPeakMemory()
+    m.start()
+    a = np.ones(120_000_000 // 8)  # 120 MB touched and freed inside the "run", before any sample
+    del a
+    assert 100 <= m.mb() < 200
+    m2 = RunPeakMemory()
+    m2.start()
+    assert m2.mb() < 20  # a new run starts from zero, not from the previous run's peak
