@@ -166,6 +166,10 @@ def cmd_slam(args):
         print(tabulate([["run", rec["run"]], ["dataset", rec["dataset"]], ["frames", rec.get("frames")],
                         ["status", rec["status"]]] + rows, tablefmt="plain"))
         print(f"artefacts: {out / 'runs' / rid}")
+    if "final" in payload:
+        png = _run_picture(out / "runs" / rid / "map.png", spec, ds, payload, rec)
+        if not args.json:
+            print(f"map: {png}")
     if rec["status"] == "failed":
         print(f"fastslam-bench: error: run failed: {rec['error']}", file=sys.stderr)
         return 1
@@ -173,6 +177,21 @@ def cmd_slam(args):
         print(f"fastslam-bench: skipped: {rec['error']}", file=sys.stderr)
         return 1
     return 0
+
+
+def _run_picture(path, spec, ds, payload, rec):
+    """map.png beside the run's artefacts: what a user looks at first."""
+    from bench.report.plots import plot_run_map
+
+    prob, mspec = payload.get("map", (None, None))
+    score = ""
+    if isinstance(rec.get("ate_rmse"), float) and math.isfinite(rec["ate_rmse"]):
+        score = f": ATE {rec['ate_rmse']:.3f} m"
+    elif isinstance(rec.get("rel_trans_mean"), float) and math.isfinite(rec["rel_trans_mean"]):
+        score = f": relation error {rec['rel_trans_mean']:.3f} m, {rec.get('rel_rot_mean', math.nan):.2f} deg"
+    lms = ds.landmarks if getattr(ds, "landmarks", None) is not None and not ds.has_scans else None
+    return plot_run_map(path, prob, mspec, payload["final"], gt=payload.get("gt"), odom=ds.odom, landmarks=lms,
+                        title=f"{spec.name} on {spec.data.label}, seed {spec.seed}{score}")
 
 
 def cmd_run(args):

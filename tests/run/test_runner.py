@@ -195,6 +195,12 @@ def test_slam_and_evaluate_commands(tmp_path, capsys):
     ev = json.loads(out)
     assert ev["ate"]["rmse"] == pytest.approx(rec["ate_rmse"], abs=1e-6)
     assert ev["rpe_translation"]["rmse"] == pytest.approx(rec["rpe_trans_rmse"], abs=1e-6)
+    from PIL import Image
+
+    png = Image.open(run / "map.png")  # the run at a glance: map, estimate, ground truth
+    assert png.size[0] > 500 and len(np.unique(np.asarray(png.convert("RGB")).reshape(-1, 3), axis=0)) > 10
+    rc, out, err = run_cli(capsys, "slam", "scene_1", "-e", "odometry", "--max-frames", "30", "-o", tmp_path / "t")
+    assert rc == 0 and f"map: {tmp_path / 't' / 'runs'}" in out and out.strip().endswith("map.png")
     rc, out, err = run_cli(capsys, "estimators", "--json")
     names = {r["name"] for r in json.loads(out)}
     assert {"fastslam", "fastslam-pso", "fastslam-de", "ekf-slam", "kiss-icp", "odometry", "pso", "de", "none"} <= names
