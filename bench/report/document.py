@@ -16,7 +16,7 @@ from bench.schema import short_header
 from bench.report.figures import _crop_map, fig_degeneration, fig_maps_and_paths, fig_noise, fig_noise_curves, fig_real_ess, fig_real_maps, fig_sweep_deviation, fig_sweep_maps, fig_time_vs_n, fig_xy
 from bench.report.inputs import _attach_maps, collect, save_compact
 from bench.report.selection import _pick, _real_logs, _scene_of, _sweep, real_map_runs
-from bench.report.stats import VERDICT_RULE, fmt_ci
+from bench.report.stats import CI_RULE, VERDICT_RULE, fmt_ci
 from bench.report.style import FASTSLAM_VARIANTS
 from bench.report.tables import NOISE_COLUMNS, accuracy_table, claims, comparisons, failures_table, real_table, table1
 
@@ -181,12 +181,14 @@ def render_report(results, out=None, title=None, suite_description: str = "") ->
     title = title or f"fastslam-bench report: {results.name}"
     doc.h(1, title)
     n = df["status"].value_counts().to_dict()
-    code = ", ".join(sorted(set(map(str, df.get("code_version", pd.Series(dtype=str)).dropna())))) if "code_version" in df else ""
+    code = ", ".join(sorted(set(map(str, df["code_version"].dropna())))) if "code_version" in df else ""
+    commits = ", ".join(sorted(set(map(str, df["git_commit"].dropna())))) if "git_commit" in df else ""
+    code = (f"code version {code} (a content hash of the code that decides the results, not a git commit)"
+            + (f", git commit {commits}" if commits else "")) if code else ""
     doc.p((suite_description + "\n\n" if suite_description else "") +
           f"{len(df)} runs: {n.get('ok', 0)} ok, {n.get('failed', 0)} failed, {n.get('timeout', 0)} timed out, "
           f"{n.get('skipped', 0)} skipped. Rendered {_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')} "
-          f"from `{results}`" + (f", code {code}" if code else "") + ". "
-          "Intervals are 95 % t-intervals of the mean over seeds. ATE is the RMSE of the position error without "
+          f"from `{results}`" + (f", {code}" if code else "") + ". " + CI_RULE + " ATE is the RMSE of the position error without "
           "alignment (every estimator starts at the known initial pose in the map frame); the SE(2)-aligned ATE is in "
           "results.csv (`ate_se2_rmse`). Map IoU compares each run's map, rebuilt from its trajectory and the scans by "
           "one shared rasteriser, with the ground truth's obstacle surface cells.")

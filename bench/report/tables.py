@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from functools import partial
 
 import numpy as np
 import pandas as pd
@@ -10,7 +11,7 @@ from scipy import stats
 from bench.schema import short_header
 from bench.report.reference import GMAPPING_30, PAPER_TABLE1, PUBLISHED_REAL
 from bench.report.selection import _n, _real_logs, _sweep, _time_col
-from bench.report.stats import ALPHA, _level, fmt_ci, interaction_verdict, paired, rank_biserial, verdict, wilcoxon
+from bench.report.stats import ALPHA, _level, fmt_ci, interaction_verdict, paired, rank_biserial, relative_effect, verdict, wilcoxon
 from bench.report.style import CORRECTED, FASTSLAM_VARIANTS, REAL_ESTIMATORS, label
 
 
@@ -104,15 +105,7 @@ def claims(df) -> pd.DataFrame:
     ok = df[df["status"] == "ok"]
     rows = []
 
-    def add(claim, x, y, lower, what):
-        if len(x) == 0:
-            rows.append({"claim": claim, "verdict": "not tested", "evidence": f"no paired runs for {what}"})
-            return
-        v, p = verdict(x, y, lower)
-        rows.append({"claim": claim, "verdict": v,
-                     "evidence": f"{what}: median {np.median(x):.4g} vs {np.median(y):.4g} over {len(x)} paired runs, "
-                                 f"median difference {np.median(x - y):+.3g}, r = {rank_biserial(x, y):+.2f}, "
-                                 f"Wilcoxon p = {p:.3g}" if np.isfinite(p) else f"{what}: {len(x)} pairs, no test possible"})
+    add = partial(_add_row, rows)
 
     # accuracy is the ATE where there is a ground-truth trajectory, else the relation error (real logs)
     acc, acc_name = "ate_rmse", "ATE RMSE (m)"
@@ -204,7 +197,8 @@ def noise_claims(ok, acc="ate_rmse", acc_name="ATE RMSE (m)") -> list[dict]:
                          "verdict": it["verdict"],
                          "evidence": f"slope of {acc_name} per unit of noise level, per scene and seed: median "
                                      f"{it['median_slope_a']:.4g} (PSO) vs {it['median_slope_b']:.4g} (FastSLAM) over "
-                                     f"{it['pairs']} pairs, median difference {it['median_difference']:+.3g}, r = {it['r']:+.2f}, "
+                                     f"{it['pairs']} pairs, median difference {it['median_difference']:+.3g} "
+                                     f"(relative effect {_pct(it['relative'])}), r = {it['r']:+.2f}, "
                                      f"Wilcoxon p = {it['p']:.3g}"})
         if "scene_2" in set(d["dataset"]):
             x, y = paired(d[d["dataset"] == "scene_2"], acc, "fastslam-pso", "fastslam", ("seed", "p_particles", "noise"))
@@ -226,8 +220,13 @@ def _add_row(rows, claim, x, y, lower, what):
     v, p = verdict(x, y, lower)
     rows.append({"claim": claim, "verdict": v,
                  "evidence": (f"{what}: median {np.median(x):.4g} vs {np.median(y):.4g} over {len(x)} paired runs, median "
-                              f"difference {np.median(x - y):+.3g}, r = {rank_biserial(x, y):+.2f}, Wilcoxon p = {p:.3g}")
+                              f"difference {np.median(x - y):+.3g} (relative effect {_pct(relative_effect(x, y))}), "
+                              f"r = {rank_biserial(x, y):+.2f}, Wilcoxon p = {p:.3g}")
                  if np.isfinite(p) else f"{what}: {len(x)} pairs, no test possible"})
+
+
+def _pct(rel) -> str:
+    return f"{rel:+.1%}" if np.isfinite(rel) else "n/a"
 
 
 def failures_table(df) -> pd.DataFrame:

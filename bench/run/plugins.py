@@ -31,6 +31,29 @@ def _plugin_source(p: str) -> Path | None:
     return Path(spec.origin) if spec is not None and spec.origin else None
 
 
+@functools.lru_cache(maxsize=1)
+def git_commit() -> str | None:
+    """The checkout's git commit, '+dirty' when tracked files differ from it; None outside a git
+    checkout (an installed package) or without git. Recorded beside the code version, which is a
+    content hash and not a commit."""
+    import subprocess
+
+    from bench import PROJECT_ROOT
+
+    if PROJECT_ROOT is None or not (Path(PROJECT_ROOT) / ".git").exists():
+        return None
+    try:
+        head = subprocess.run(["git", "-C", str(PROJECT_ROOT), "rev-parse", "--short=12", "HEAD"], capture_output=True,
+                              text=True, timeout=10)
+        if head.returncode != 0:
+            return None
+        dirty = subprocess.run(["git", "-C", str(PROJECT_ROOT), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return head.stdout.strip() + ("+dirty" if dirty.returncode == 0 and dirty.stdout.strip() else "")
+
+
 def code_version(plugins: tuple = ()) -> str:
     """Hash of the code and scene files that determine a run's result, and of the plugin files the
     runs load (an edited plugin makes its runs new ones)."""

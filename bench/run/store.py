@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from bench.errors import BenchError
-from bench.run.plugins import code_version
+from bench.run.plugins import code_version, git_commit
 
 
 # ----------------------------------------------------------------------------- storage
@@ -73,6 +73,9 @@ class ResultStore:
         rec = dict(payload["record"])
         rec["run_id"] = run_id
         rec["code_version"] = code or code_version()
+        commit = git_commit()
+        if commit:
+            rec["git_commit"] = commit
         rec["spec"] = json.dumps({**asdict(spec), "params": [list(p) for p in spec.params]}, default=str)
         self.runs.mkdir(parents=True, exist_ok=True)
         tmp = self.runs / f".tmp-{run_id}-{os.getpid()}"

@@ -69,6 +69,11 @@ def test_report_renders_markdown_and_html_with_every_figure(rendered):
     for src in parser.imgs:
         assert src.startswith("data:image/png;base64,") and len(src) > 1000  # self-contained, no broken reference
     assert "Table 1" in md and "Claims of the paper" in md
+    assert "(a content hash of the code that decides the results, not a git commit)" in md
+    df = load_results(d / "res")
+    if "git_commit" in df:  # a checkout: the commit the runs were made at, beside the hash
+        assert f"git commit {df['git_commit'].iloc[0]}" in md
+    assert "Cox's t-interval on the log scale" in md
     # captions name the particle counts this suite swept, not the paper's
     assert "for N = 5, 8" in md and "N = 10 to 100" not in md
 
@@ -234,6 +239,45 @@ def test_a_verdict_follows_the_signed_ranks_not_the_median_difference():
     assert np.median(x - y) < 0 and rank_biserial(x, y) > 0
     v, p = verdict(x, y, lower_is_better=True)
     assert p < 0.05 and v == "contradicted"
+
+
+def test_a_significant_but_tiny_effect_is_negligible_not_supported():
+    from bench.report import VERDICT_RULE, verdict
+
+    # the committed paper suite's degeneration claim: a median N_eff / N of 0.0528 against 0.0519
+    rng = np.random.default_rng(0)
+    y = rng.uniform(0.050, 0.054, 300)
+    x = y * 1.017 + rng.normal(0, 1e-4, 300)
+    v, p = verdict(x, y, lower_is_better=False)
+    assert p < 1e-10 and v == "negligible"
+    v, p = verdict(y * 1.3, y, lower_is_better=False)  # the same test, a 30 % effect
+    assert v == "supported"
+    v, p = verdict(y * 0.75, y, lower_is_better=False)
+    assert v == "contradicted"
+    assert "negligible" in VERDICT_RULE and "10%" in VERDICT_RULE and "Hodges-Lehmann" in VERDICT_RULE
+
+
+@pytest.mark.parametrize("values", [[0.01, 0.02, 0.30], [0.069, 0.059, 0.121], [0.0, 0.0, 0.3], [5.0, 5.0, 5.1, 40.0]])
+def test_intervals_of_non_negative_quantities_stay_at_or_above_zero(values):
+    from scipy import stats
+
+    m, lo, hi, n = mean_ci(values)
+    assert n == len(values) and m == pytest.approx(np.mean(values))
+    assert 0.0 <= lo <= m <= hi
+    t_lo = np.mean(values) - stats.t.ppf(0.975, n - 1) * np.std(values, ddof=1) / np.sqrt(n)
+    if t_lo < 0:  # where the t-interval crosses zero, this one does not
+        assert lo >= 0
+
+
+def test_intervals_of_signed_quantities_are_student_t():
+    from scipy import stats
+
+    x = np.array([-1.0, 1.0, 2.0, 0.5])
+    m, lo, hi, n = mean_ci(x)
+    want = stats.t.interval(0.95, len(x) - 1, loc=x.mean(), scale=stats.sem(x))
+    assert (lo, hi) == pytest.approx(want)
+    assert mean_ci(np.abs(x), signed=True)[1] == pytest.approx(
+        stats.t.interval(0.95, 3, loc=np.abs(x).mean(), scale=stats.sem(np.abs(x)))[0])
 
 
 def test_claims_put_the_papers_move_beside_the_corrected_one():
