@@ -217,8 +217,9 @@ def cmd_run(args):
                               f"{', '.join(map(str, have))})")
     out = Path(args.output or f"results/{suite.name}")
     check_writable(out, "results folder")
+    report_dir = Path(args.report) if args.report else out / "report"  # the committed reports/ only on request
     if not args.no_report:
-        check_writable(Path(args.report or f"reports/{suite.name}"), "report folder")
+        check_writable(report_dir, "report folder")
     from bench.run import unique_specs
 
     unique, dup = unique_specs(specs, plugins)
@@ -243,7 +244,7 @@ def cmd_run(args):
     if not args.no_report:
         from bench.report import render_report
 
-        rep = render_report(out, args.report or f"reports/{suite.name}", title=f"fastslam-bench: {suite.name} suite",
+        rep = render_report(out, report_dir, title=f"fastslam-bench: {suite.name} suite",
                             suite_description=suite.description)
         print(f"report: {rep['markdown']} and {rep['html']}", file=sys.stderr)
     return 0
@@ -352,7 +353,7 @@ def add_parsers(sub):
     sp.add_argument("--jobs", "-j", type=int, help="parallel processes (default: all cores)")
     sp.add_argument("--scheduler", help="dask.distributed scheduler address (tcp://host:8786)")
     sp.add_argument("-o", "--output", help="results folder (default results/SUITE)")
-    sp.add_argument("--report", help="report folder (default reports/SUITE)")
+    sp.add_argument("--report", help="report folder (default RESULTS/report; --report reports/SUITE replaces the committed one)")
     sp.add_argument("--no-report", action="store_true")
     sp.add_argument("--max-frames", type=int, help="truncate every dataset (quick looks)")
     sp.add_argument("--seeds", help="comma-separated subset of the suite's seeds")

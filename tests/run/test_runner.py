@@ -460,3 +460,15 @@ def test_run_peak_memory_is_the_runs_own_and_catches_a_freed_peak():
     m2 = RunPeakMemory()
     m2.start()
     assert m2.mb() < 20  # a new run starts from zero, not from the previous run's peak
+
+
+def test_a_run_writes_its_report_beside_its_results_not_over_the_committed_one(tmp_path, capsys, monkeypatch):
+    p = tmp_path / "one.toml"
+    p.write_text('name = "one"\n[[experiment]]\nname = "e"\nscenes = ["scene_1"]\nestimators = ["odometry"]\nmax_frames = 5\n')
+    monkeypatch.chdir(tmp_path)
+    rc, _, err = run_cli(capsys, "run", p, "-o", "res", "-q")
+    assert rc == 0, err
+    assert (tmp_path / "res" / "report" / "README.md").exists() and (tmp_path / "res" / "report" / "report.html").exists()
+    assert not (tmp_path / "reports").exists()
+    rc, _, err = run_cli(capsys, "run", p, "-o", "res", "-q", "--report", "reports/one")  # on request only
+    assert rc == 0 and (tmp_path / "reports" / "one" / "README.md").exists()
