@@ -104,41 +104,18 @@ def comparisons(df) -> pd.DataFrame:
 def claims(df) -> pd.DataFrame:
     ok = df[df["status"] == "ok"]
     rows = []
-
-    add = partial(_add_row, rows)
-
     # accuracy is the ATE where there is a ground-truth trajectory, else the relation error (real logs)
     acc, acc_name = "ate_rmse", "ATE RMSE (m)"
     if "ate_rmse" not in ok or not pd.to_numeric(ok["ate_rmse"], errors="coerce").notna().any():
         if "rel_trans_mean" in ok:
             acc, acc_name = "rel_trans_mean", "mean relation error (m)"
-    x, y = paired(ok, acc, "fastslam-pso", "fastslam")
-    add("FastSLAM-PSO is more accurate than FastSLAM", x, y, True, acc_name)
-    x, y = paired(ok, acc, "fastslam-pso", "fastslam-de")
-    add("FastSLAM-PSO is more accurate than FastSLAM-DE", x, y, True, acc_name)
-    tcol = _time_col(ok[ok["estimator"].isin(FASTSLAM_VARIANTS)])
-    if tcol in ok:
-        x, y = paired(ok, tcol, "fastslam-pso", "fastslam-de")
-        add("FastSLAM-PSO is faster than FastSLAM-DE", x, y, True, "CPU time (s)" if tcol == "cpu_s" else "mapping time (s)")
-    if "ess_frac_mean" in ok:
-        x, y = paired(ok, "ess_frac_mean", "fastslam-pso", "fastslam")
-        add("PSO mitigates particle degeneration (higher N_eff / N than FastSLAM)", x, y, False, "mean N_eff / N")
-    if "distinct_frac_mean" in ok:
-        x, y = paired(ok, "distinct_frac_mean", "fastslam-pso", "fastslam")
-        add("PSO keeps more distinct particles than FastSLAM", x, y, False, "mean distinct / N")
-    if CORRECTED in set(ok["estimator"]):
-        # the paper's move biases the posterior (its weights ignore that PSO moved the particles): put
-        # it beside the same move with the weights corrected for it
-        x, y = paired(ok, acc, "fastslam-pso", CORRECTED)
-        add("The paper's PSO move is more accurate than the same move with corrected weights", x, y, True, acc_name)
-        x, y = paired(ok, "ess_frac_mean", "fastslam-pso", CORRECTED) if "ess_frac_mean" in ok else ([], [])
-        add("The paper's PSO move keeps a higher N_eff / N than the move with corrected weights", x, y, False, "mean N_eff / N")
-        if "nees_mean" in ok:
-            ok = ok.copy()
-            ok["nees_dev"] = np.abs(np.log(pd.to_numeric(ok["nees_mean"], errors="coerce") / 3.0))
-            x, y = paired(ok, "nees_dev", CORRECTED, "fastslam-pso")
-            add("The move with corrected weights is more consistent than the paper's (particle spread against the "
-                "actual error: NEES nearer 3, the pose's dimension)", x, y, True, "|log(mean NEES / 3)|")
+    # runs with several sensors are tested per sensor: a 20-beam and a 360-beam sensor are different regimes
+    sensors = sorted(ok["sensor"].dropna().unique()) if "sensor" in ok and ok["sensor"].notna().any() else []
+    if len(sensors) > 1:
+        for sen in sensors:
+            _general_claims(rows, ok[ok["sensor"] == sen], acc, acc_name, f" ({sen} sensor)")
+    else:
+        _general_claims(rows, ok, acc, acc_name, "")
     rows.extend(noise_claims(ok, acc, acc_name))
     # accuracy levels off near N = 80 to 90
     for sc in sorted(ok["dataset"].unique()):
@@ -165,6 +142,38 @@ def claims(df) -> pd.DataFrame:
                                  f"Kruskal-Wallis across N: p = {kw:.3g}; mean ATE at N = {int(means.index.min())}: "
                                  f"{means.iloc[0]:.3f} m, at N = {int(means.index.max())}: {means.iloc[-1]:.3f} m"})
     return pd.DataFrame(rows)
+
+
+def _general_claims(rows, ok, acc, acc_name, tag):
+    """The paper's main claims on the runs ``ok`` (one sensor, or all when they share one)."""
+    add = partial(_add_row, rows)
+    x, y = paired(ok, acc, "fastslam-pso", "fastslam")
+    add("FastSLAM-PSO is more accurate than FastSLAM" + tag, x, y, True, acc_name)
+    x, y = paired(ok, acc, "fastslam-pso", "fastslam-de")
+    add("FastSLAM-PSO is more accurate than FastSLAM-DE" + tag, x, y, True, acc_name)
+    tcol = _time_col(ok[ok["estimator"].isin(FASTSLAM_VARIANTS)])
+    if tcol in ok:
+        x, y = paired(ok, tcol, "fastslam-pso", "fastslam-de")
+        add("FastSLAM-PSO is faster than FastSLAM-DE" + tag, x, y, True, "CPU time (s)" if tcol == "cpu_s" else "mapping time (s)")
+    if "ess_frac_mean" in ok:
+        x, y = paired(ok, "ess_frac_mean", "fastslam-pso", "fastslam")
+        add("PSO mitigates particle degeneration (higher N_eff / N than FastSLAM)" + tag, x, y, False, "mean N_eff / N")
+    if "distinct_frac_mean" in ok:
+        x, y = paired(ok, "distinct_frac_mean", "fastslam-pso", "fastslam")
+        add("PSO keeps more distinct particles than FastSLAM" + tag, x, y, False, "mean distinct / N")
+    if CORRECTED in set(ok["estimator"]):
+        # the paper's move biases the posterior (its weights ignore that PSO moved the particles): put
+        # it beside the same move with the weights corrected for it
+        x, y = paired(ok, acc, "fastslam-pso", CORRECTED)
+        add("The paper's PSO move is more accurate than the same move with corrected weights" + tag, x, y, True, acc_name)
+        x, y = paired(ok, "ess_frac_mean", "fastslam-pso", CORRECTED) if "ess_frac_mean" in ok else ([], [])
+        add("The paper's PSO move keeps a higher N_eff / N than the move with corrected weights" + tag, x, y, False, "mean N_eff / N")
+        if "nees_mean" in ok:
+            ok = ok.copy()
+            ok["nees_dev"] = np.abs(np.log(pd.to_numeric(ok["nees_mean"], errors="coerce") / 3.0))
+            x, y = paired(ok, "nees_dev", CORRECTED, "fastslam-pso")
+            add("The move with corrected weights is more consistent than the paper's (particle spread against the "
+                "actual error: NEES nearer 3, the pose's dimension)" + tag, x, y, True, "abs(log(mean NEES / 3))")
 
 
 def noise_claims(ok, acc="ate_rmse", acc_name="ATE RMSE (m)") -> list[dict]:

@@ -1,8 +1,11 @@
 """A run's own peak memory: the resident set it reached above what the process held when the run
 started, so a worker that ran a large run earlier does not pass that peak on to every later run.
 
-On Linux the kernel's peak-RSS mark (``VmHWM``) is reset at the start of the run (writing 5 to
-``/proc/self/clear_refs``) and read at its end, which catches a peak inside a step. Where the mark
+At the start of a run the C allocator hands the memory that earlier runs freed back to the system
+(glibc's ``malloc_trim``), so the run's allocations show in the resident set instead of reusing
+pages the process already held (without it, a run after a larger one measured 6 MB where it
+needs 26 MB). On Linux the kernel's peak-RSS mark (``VmHWM``) is then reset (writing 5 to
+``/proc/self/clear_refs``) and read at the end of the run, which catches a peak inside a step. Where the mark
 cannot be reset, the current RSS is sampled after every step (a peak inside one step is then
 missed). Where there is no ``/proc`` at all the run records no peak.
 """
@@ -22,6 +25,15 @@ def _status_kb(field: str) -> int | None:
     return int(m.group(1)) if m else None
 
 
+def _trim():
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):  # not glibc: nothing to hand back
+        pass
+
+
 def _reset_peak() -> bool:
     try:
         Path("/proc/self/clear_refs").write_text("5")
@@ -39,6 +51,7 @@ class RunPeakMemory:
         self.peak = None
 
     def start(self):
+        _trim()
         self.base = _status_kb("VmRSS")
         self.exact = self.base is not None and _reset_peak()
         self.peak = self.base

@@ -68,6 +68,10 @@ def run_specs(specs, out, jobs: int | None = None, scheduler: str | None = None,
     if not todo:
         return summary
     jobs = jobs or os.cpu_count() or 1
+    if not scheduler:  # compile once here (and say so), so the workers load the kernels from numba's cache
+        from bench.run.execution import warm_up
+
+        warm_up([spec for _, spec in todo], announce=progress)
     from tqdm import tqdm
 
     tty = sys.stderr.isatty()
@@ -81,10 +85,6 @@ def run_specs(specs, out, jobs: int | None = None, scheduler: str | None = None,
         bar.update(1)
         bar.set_postfix(failed=summary["failed"] + summary["timeout"], ok=summary["ok"])
 
-    if not scheduler:  # compile once here (and say so), so the workers load the kernels from numba's cache
-        from bench.run.execution import warm_up
-
-        warm_up([spec for _, spec in todo], announce=progress)
     try:
         if scheduler:
             _run_dask(todo, scheduler, record, plugins)
