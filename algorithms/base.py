@@ -110,6 +110,39 @@ def ancestral_path(hist_poses: list, hist_parent: list, last: int) -> np.ndarray
     return out
 
 
+def bend_between_updates(path: np.ndarray, odom: np.ndarray, updated: np.ndarray, linear_scale: float = 1.0,
+                         angular_scale: float = 1.0) -> np.ndarray:
+    """A gated filter's trajectory between its updates: the odometry path from one update, bent so
+    that it meets the next update's pose, instead of following the odometry and jumping there.
+
+    ``path`` (T, 3) is the filter's path, whose frames between two updates follow the odometry from
+    the first; ``updated`` (T,) marks the updates. For the frames between updates a and b, the
+    correction that update b applied to the odometry's prediction of its pose (position and
+    heading) is spread in proportion to the travel since a (metres / ``linear_scale`` plus radians
+    / ``angular_scale``, the gating's own measure), so a frame halfway gets half of it. Update
+    poses are unchanged, as are frames after the last update (nothing later corrects them)."""
+    from .types import se2_between, se2_compose, wrap_angle
+
+    out = np.array(path, float, copy=True)
+    odom = np.asarray(odom, float)
+    U = np.flatnonzero(np.asarray(updated, bool))
+    for a, b in zip(U[:-1], U[1:]):
+        if b - a < 2:
+            continue
+        pred = se2_compose(out[b - 1], se2_between(odom[b - 1], odom[b]))  # the odometry's prediction of pose b
+        dxy = out[b, :2] - pred[:2]
+        dth = float(wrap_angle(out[b, 2] - pred[2]))
+        seg = odom[a:b + 1]
+        step = (np.hypot(np.diff(seg[:, 0]), np.diff(seg[:, 1])) / linear_scale
+                + np.abs(wrap_angle(np.diff(seg[:, 2]))) / angular_scale)
+        travel = np.cumsum(step)
+        frac = travel / travel[-1] if travel[-1] > 0 else np.linspace(1.0 / (b - a), 1.0, b - a)
+        f = frac[:-1, None]  # frames a+1 .. b-1
+        out[a + 1:b, :2] += f * dxy
+        out[a + 1:b, 2] = wrap_angle(out[a + 1:b, 2] + f[:, 0] * dth)
+    return out
+
+
 @dataclass
 class WeightUpdate:
     """One particle filter's normalisation and (maybe) resampling decision."""

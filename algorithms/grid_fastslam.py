@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .base import Estimator, MapEstimate, ancestral_path, optimiser_move, weigh_and_resample
+from .base import Estimator, MapEstimate, ancestral_path, bend_between_updates, optimiser_move, weigh_and_resample
 from .kernels import scoring as sc
 from .kernels.motion import sample_motion
 from .registry import ESTIMATORS, OPTIMISERS
@@ -89,6 +89,7 @@ class GridFastSLAM(Estimator):
         proposal_sigma: tuple = (0.0, 0.0, 0.01)  # x, y (m; 0: half a cell), theta (rad)
         linear_update: float = -1.0  # m of travel between updates; -1: 0.5 on recorded data, 0 (every frame) in simulation
         angular_update: float = -1.0  # rad of turn between updates; -1: 0.25 on recorded data, 0 in simulation
+        bend: bool = True  # final trajectory between updates: the odometry bent to meet both updates (False: it jumps at the next)
         usable_range: float = -1.0  # beams beyond it are free space only; 0: the sensor's max range; -1: 15 m on recorded data, else 0
         occupy_prob: float = 0.9
         free_prob: float = 0.35
@@ -199,6 +200,8 @@ class GridFastSLAM(Estimator):
         self.anchor_odom = None  # the odometry reading at the last filter update
         self.hist_poses: list[np.ndarray] = []
         self.hist_parent: list[np.ndarray] = []
+        self.hist_odom: list[np.ndarray] = []
+        self.hist_updated: list[bool] = []
         self.best = 0
         self.steps = 0
         self.updates = 0
@@ -218,9 +221,11 @@ class GridFastSLAM(Estimator):
 
         return f
 
-    def _record(self, parent):
+    def _record(self, parent, updated: bool = True):
         self.hist_poses.append(self.poses.copy())
         self.hist_parent.append(parent)
+        self.hist_odom.append(self.last_odom.copy())
+        self.hist_updated.append(updated)
 
     # ------------------------------------------------------------------ step
     def step(self, frame: Frame) -> np.ndarray:
@@ -247,7 +252,7 @@ class GridFastSLAM(Estimator):
             # between updates the particles follow the odometry (no noise): the noise of the whole
             # increment since the last update is drawn once, at the next update
             self.poses = sample_motion(self.anchor_poses, self.anchor_odom, o1, self.alphas, np.zeros((N, 3)))
-            self._record(np.arange(N))
+            self._record(np.arange(N), updated=False)
             self.diagnostics = {"updated": False}
             return self.poses[self.best].copy()
         self.since_update[:] = 0
@@ -307,8 +312,13 @@ class GridFastSLAM(Estimator):
 
     # ------------------------------------------------------------------ results
     def trajectory(self) -> np.ndarray:
-        """The best particle's ancestral path (T, 3)."""
-        return ancestral_path(self.hist_poses, self.hist_parent, self.best)
+        """The best particle's ancestral path (T, 3); with gated updates and ``bend``, the frames
+        between two updates follow the odometry bent to meet both (``base.bend_between_updates``)."""
+        path = ancestral_path(self.hist_poses, self.hist_parent, self.best)
+        if self.config.bend and not all(self.hist_updated):
+            path = bend_between_updates(path, np.array(self.hist_odom), np.array(self.hist_updated),
+                                        max(self.linear_update, 1e-9), max(self.angular_update, 1e-9))
+        return path
 
     def covariance(self) -> np.ndarray | None:
         """The weighted covariance (3, 3) of the particles' poses about the estimate (the best

@@ -405,3 +405,36 @@ def test_a_plugin_loaded_by_path_and_then_imported_registers_once():
     import examples.random_search  # noqa: F401  # the same file again, as a module: no clash
 
     assert "random-search" in OPTIMISERS.names()
+
+
+def test_the_trajectory_between_gated_updates_bends_to_meet_the_next_update():
+    from algorithms.base import bend_between_updates
+
+    # odometry straight along x, 0.1 m per frame; updates at frames 0, 5 and 10
+    T = 13
+    odom = np.c_[np.arange(T) * 0.1, np.zeros(T), np.zeros(T)]
+    updated = np.zeros(T, bool)
+    updated[[0, 5, 10]] = True
+    path = odom.copy()
+    path[5:] += [0.05, 0.02, 0.01]  # update 5 corrected the odometry's prediction by (5 cm, 2 cm, 0.01 rad) ...
+    path[10:] += [0.05, 0.02, 0.01]  # ... frames 6..9 followed the odometry from there (a rigid shift here)
+    out = bend_between_updates(path, odom, updated)
+    assert np.allclose(out[updated], path[updated])  # the updates' poses are the filter's own
+    for k in range(1, 5):  # frame k of 5 gets k/5 of the correction that update 5 applied
+        assert out[k] == pytest.approx(path[k] + k / 5 * np.array([0.05, 0.02, 0.01]))
+    assert np.allclose(out[11:], path[11:])  # after the last update nothing corrects them
+    assert np.array_equal(bend_between_updates(path, odom, np.ones(T, bool)), path)  # every frame an update: as is
+
+
+def test_gated_grid_fastslam_reports_the_bent_trajectory_and_the_same_update_poses(low_noise_scene_1):
+    ds = low_noise_scene_1
+    runs = {}
+    for bend in (True, False):
+        est = ESTIMATORS.create("fastslam", particles=5, linear_update=0.3, angular_update=0.2, bend=bend)
+        est.reset(ds.setup(), np.random.default_rng(0))
+        for f in ds.frames():
+            est.step(f)
+        runs[bend] = (est.trajectory(), np.array(est.hist_updated))
+    (a, upd), (b, _) = runs[True], runs[False]
+    assert 0 < upd.sum() < len(upd)
+    assert np.allclose(a[upd], b[upd]) and not np.allclose(a, b)
