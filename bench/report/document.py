@@ -110,7 +110,7 @@ def real_section(doc, df, series):
     doc.h(2, "Real logs: relation errors (Kuemmerle et al. 2009)")
     doc.p("Each log is scored on its ground-truth relations: for every relation the error of the estimated relative pose, "
           "averaged over all relations of a run; the table gives the mean over seeds of these per-run means with a 95 % "
-          "t-interval, each seed's value, and the CPU time of the estimator's updates per processed scan (process CPU "
+          "interval that stays above zero (Cox's, on the log scale), each seed's value, and the CPU time of the estimator's updates per processed scan (process CPU "
           "time, numba's threads included; a filter that gates its updates on travel processes only some scans). "
           "The OpenSLAM GMapping row is the C++ original run on the same raw logs with 30 particles; the published "
           "rows are from Kuemmerle et al. (2009) with 50 particles.")

@@ -33,9 +33,9 @@ def _plugin_source(p: str) -> Path | None:
 
 @functools.lru_cache(maxsize=1)
 def git_commit() -> str | None:
-    """The checkout's git commit, '+dirty' when tracked files differ from it; None outside a git
-    checkout (an installed package) or without git. Recorded beside the code version, which is a
-    content hash and not a commit."""
+    """The checkout's git commit, '+dirty' when the tracked code that decides results (the code
+    version's files) differs from it; None outside a git checkout (an installed package) or
+    without git. Recorded beside the code version, which is a content hash and not a commit."""
     import subprocess
 
     from bench import PROJECT_ROOT
@@ -47,8 +47,8 @@ def git_commit() -> str | None:
                               text=True, timeout=10)
         if head.returncode != 0:
             return None
-        dirty = subprocess.run(["git", "-C", str(PROJECT_ROOT), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, timeout=10)
+        dirty = subprocess.run(["git", "-C", str(PROJECT_ROOT), "status", "--porcelain", "--untracked-files=no", "--",
+                                *_CODE_FILES], capture_output=True, text=True, timeout=10)
     except (OSError, subprocess.SubprocessError):
         return None
     return head.stdout.strip() + ("+dirty" if dirty.returncode == 0 and dirty.stdout.strip() else "")
