@@ -131,3 +131,24 @@ def test_nees():
     est = np.array([[1.0, 0, 0], [0, 2.0, 0], [0, 0, 0.5]])
     P = [np.eye(3), np.eye(3) * 4, np.eye(3) * 0.25]
     assert np.allclose(nees(ref, est, P).errors, [1.0, 1.0, 1.0])
+
+
+def test_relation_breakdown_splits_local_and_loop_errors_and_measures_the_along_track_scale():
+    import importlib.util
+
+    from conftest import ROOT
+
+    spec = importlib.util.spec_from_file_location("relation_breakdown", ROOT / "scripts" / "relation_breakdown.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    T = 400
+    truth = np.c_[np.arange(T) * 0.05, np.zeros(T), np.zeros(T)]  # straight, 5 cm per frame
+    rel = [(k, k + 6, 0.3, 0.0, 0.0) for k in range(0, T - 6, 7)] + [(5, 390, 19.25, 0.0, 0.0)]
+    rel = np.array(rel, float)
+    short = truth.copy()
+    short[:, 0] *= 0.98  # 2 % short along track
+    b = mod.breakdown(short, rel, local_frames=50)
+    assert b["along_track_per_m"] == pytest.approx(-0.02)
+    assert b["loops"] == 1 and b["loop_mean"] == pytest.approx(0.02 * 19.25)
+    assert b["local"] == len(rel) - 1 and b["local_mean"] == pytest.approx(0.02 * 0.3)
+    assert mod.breakdown(truth, rel)["mean"] == pytest.approx(0.0, abs=1e-12)
