@@ -45,6 +45,16 @@ def read_text(path, what: str, error: type = BenchError) -> str:
         raise error(located(p, None, f"cannot read the {what}: {e.strerror or e}")) from None
 
 
+def read_toml(path, what: str, error: type = BenchError) -> dict:
+    """The parsed TOML of ``path`` (read as ``read_text`` does); invalid TOML is a one-line ``error``."""
+    import tomllib
+
+    try:
+        return tomllib.loads(read_text(path, what, error))
+    except tomllib.TOMLDecodeError as e:
+        raise error(located(path, None, f"not valid TOML: {e}")) from None
+
+
 def resolve_named_toml(name_or_path, folder: Path, what: str, error: type = BenchError) -> Path:
     """A ``.toml`` path as given, or ``<folder>/<name>.toml`` for a built-in name; a one-line error
     naming the known ones otherwise (``what``: "scene", "suite")."""

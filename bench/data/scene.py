@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import math
 import os
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -17,7 +16,7 @@ import numpy as np
 from algorithms.types import MapSpec, wrap_angle
 
 from bench import BUILTIN
-from bench.errors import SceneError, located, read_text, resolve_named_toml
+from bench.errors import SceneError, located, read_toml, resolve_named_toml
 
 SCENE_KEYS = {"title", "description", "image", "size", "resolution", "origin", "start", "landmarks",
               "route", "motion", "sensor", "source"}
@@ -148,11 +147,7 @@ def read_occupancy_image(path: Path) -> np.ndarray:
 
 def load_scene(name_or_path) -> Scene:
     path = resolve_scene_path(name_or_path)
-    text = read_text(path, "scene file (.toml)", SceneError)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise SceneError(located(path, None, f"not valid TOML: {e}")) from None
+    data = read_toml(path, "scene file (.toml)", SceneError)
     _check_keys(path, data, SCENE_KEYS)
     for req in ("resolution", "start", "route"):
         if req not in data:

@@ -13,9 +13,10 @@ from tabulate import tabulate
 
 from bench.errors import BenchError, ConfigError
 from bench.schema import short_header
-from bench.report.figures import _crop_map, fig_degeneration, fig_maps_and_paths, fig_noise, fig_noise_curves, fig_real_ess, fig_real_maps, fig_sweep_deviation, fig_sweep_maps, fig_time_vs_n, fig_xy
+from bench.report.figures import fig_degeneration, fig_maps_and_paths, fig_noise, fig_noise_curves, fig_real_ess, fig_real_maps, fig_sweep_deviation, fig_sweep_maps, fig_time_vs_n, fig_xy
 from bench.report.inputs import _attach_maps, collect, save_compact
 from bench.report.selection import _pick, _real_logs, _scene_of, _sweep, real_map_runs
+from bench.report.plots import crop_map
 from bench.report.stats import CI_RULE, VERDICT_RULE, fmt_ci
 from bench.report.style import FASTSLAM_VARIANTS
 from bench.report.tables import NOISE_COLUMNS, accuracy_table, claims, comparisons, failures_table, real_table, table1
@@ -171,7 +172,7 @@ def render_report(results, out=None, title=None, suite_description: str = "") ->
     for rid in real_wanted:
         sr = series.get(rid, {})
         if "map" in sr and "map_spec" in sr:
-            sr["map"], sr["map_spec"] = _crop_map(sr["map"], sr["map_spec"])
+            sr["map"], sr["map_spec"] = crop_map(sr["map"], sr["map_spec"])
         sr.pop("own_map", None)
         sr.pop("own_map_spec", None)
 

@@ -263,19 +263,6 @@ def fig_time_vs_n(doc, df, scenes):
                                   "updates where the runs recorded it, which a busy machine does not inflate as it does wall time)")
 
 
-def _crop_map(prob, spec_arr, margin=10):
-    """The observed part of a map (plus a margin), so a real log's map stays small on disk."""
-    known = np.isfinite(prob) & (np.abs(prob.astype(np.float32) - 0.5) > 1e-3)
-    if not known.any():
-        return prob, spec_arr
-    rows = np.flatnonzero(known.any(axis=1))
-    cols = np.flatnonzero(known.any(axis=0))
-    r0, r1 = max(rows[0] - margin, 0), min(rows[-1] + margin + 1, prob.shape[0])
-    c0, c1 = max(cols[0] - margin, 0), min(cols[-1] + margin + 1, prob.shape[1])
-    res, ox, oy = (float(v) for v in spec_arr)
-    return prob[r0:r1, c0:c1], np.array([res, ox + c0 * res, oy + r0 * res])
-
-
 def fig_real_maps(doc, df, series, log, num):
     from bench.report.plots import draw_occupancy
     from algorithms.types import MapSpec

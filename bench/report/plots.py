@@ -61,38 +61,41 @@ def plot_scenes(names=("scene_1", "scene_2", "scene_3"), out="reports/figures/fi
     return out
 
 
+def crop_map(prob, spec_arr, margin=10):
+    """The observed part of a map (plus a margin), so a real log's map stays small on disk."""
+    known = np.isfinite(prob) & (np.abs(prob.astype(np.float32) - 0.5) > 1e-3)
+    if not known.any():
+        return prob, spec_arr
+    rows = np.flatnonzero(known.any(axis=1))
+    cols = np.flatnonzero(known.any(axis=0))
+    r0, r1 = max(rows[0] - margin, 0), min(rows[-1] + margin + 1, prob.shape[0])
+    c0, c1 = max(cols[0] - margin, 0), min(cols[-1] + margin + 1, prob.shape[1])
+    res, ox, oy = (float(v) for v in spec_arr)
+    return prob[r0:r1, c0:c1], np.array([res, ox + c0 * res, oy + r0 * res])
+
+
 def plot_run_map(path, prob, spec, traj, gt=None, odom=None, landmarks=None, title: str = "") -> Path:
     """One run at a glance: its map (the scans laid along the estimated poses), the estimated
     trajectory, and the ground truth or, without one, the odometry. Real logs are cropped to the
     part of the map that was observed."""
+    from algorithms.types import MapSpec
+
     fig, ax = plt.subplots(figsize=(7.0, 6.0))
-    if prob is not None:
-        known = np.isfinite(prob) & (np.abs(np.asarray(prob, np.float32) - 0.5) > 1e-3)
-        x0, y0, x1, y1 = spec.bounds
-        draw_occupancy(ax, prob, spec, prob=True)
+    if prob is not None:  # frame what was observed, not the whole allocated grid
+        prob, sp = crop_map(np.asarray(prob, np.float32), np.array([spec.resolution, *spec.origin]))
+        draw_occupancy(ax, prob, MapSpec(float(sp[0]), (float(sp[1]), float(sp[2])), prob.shape), prob=True)
     else:  # a run without scans (landmarks only): the paths alone
-        known = np.zeros((1, 1), bool)
         ax.set_aspect("equal")
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
-    paths = [np.asarray(traj, float)[:, :2]]
     if gt is not None:
         ax.plot(gt[:, 0], gt[:, 1], "-", color="tab:blue", lw=1.0, label="ground truth")
-        paths.append(np.asarray(gt, float)[:, :2])
     elif odom is not None:
         ax.plot(odom[:, 0], odom[:, 1], "-", color="0.45", lw=0.8, label="odometry")
     if landmarks is not None and len(landmarks):
         ax.plot(landmarks[:, 0], landmarks[:, 1], "*", color="tab:purple", ms=6, label="landmarks")
     ax.plot(traj[:, 0], traj[:, 1], "-", color="tab:red", lw=0.9, label="estimate")
     ax.plot(traj[0, 0], traj[0, 1], "o", color="tab:green", ms=5, label="start")
-    if known.any():  # frame what was observed and travelled, not the whole allocated grid
-        rows, cols = np.flatnonzero(known.any(axis=1)), np.flatnonzero(known.any(axis=0))
-        res = spec.resolution
-        pts = np.vstack(paths)
-        lo = np.minimum([x0 + cols[0] * res, y0 + rows[0] * res], pts.min(axis=0)) - 1.0
-        hi = np.maximum([x0 + (cols[-1] + 1) * res, y0 + (rows[-1] + 1) * res], pts.max(axis=0)) + 1.0
-        ax.set_xlim(max(lo[0], x0), min(hi[0], x1))
-        ax.set_ylim(max(lo[1], y0), min(hi[1], y1))
     ax.legend(fontsize=8, loc="best")
     ax.set_title(title, fontsize=9)
     fig.tight_layout()

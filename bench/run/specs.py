@@ -10,14 +10,13 @@ import itertools
 import json
 import os
 import re
-import tomllib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from algorithms import ESTIMATORS, RegistryError, instance_name
 
 from bench import BUILTIN, PROJECT_ROOT
-from bench.errors import ConfigError, located, read_text, resolve_named_toml
+from bench.errors import ConfigError, located, read_toml, resolve_named_toml
 from bench.data.scene import is_scene_ref
 from bench.data.sensors import NoiseModel
 
@@ -147,11 +146,7 @@ def _as_list(v):
 
 def load_suite(name_or_path) -> Suite:
     path = resolve_suite_path(name_or_path)
-    text = read_text(path, "suite file (.toml)", ConfigError)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(located(path, None, f"not valid TOML: {e}")) from None
+    data = read_toml(path, "suite file (.toml)", ConfigError)
     for k in data:
         if k not in TOP_KEYS:
             raise ConfigError(located(path, k, f"unknown key (allowed: {', '.join(sorted(TOP_KEYS))})"))
