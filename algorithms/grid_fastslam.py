@@ -7,8 +7,9 @@ Per update, for every particle (all batched in numba kernels):
 2. (optimiser) move the swarm of predicted poses toward a higher measurement likelihood of the
    current scan, each in its own map (PSO / DE / none); with ``correct_weights`` multiply each
    weight by p(moved | prev, u) / p(predicted | prev, u);
-3. refine by hill-climbing scan matching against the particle's own map; when matching fails
-   (too few beams find the map) fall back to the motion-model / moved pose;
+3. refine by hill-climbing scan matching against the particle's own map (to the likelihood's mode
+   with a precise sensor, as GMapping; to the mode of likelihood x motion prior with a noisy one);
+   when matching fails (too few beams find the map) fall back to the motion-model / moved pose;
 4. draw K samples around the matched pose, weight them by motion x measurement likelihood, fit a
    Gaussian and draw the new pose from it; the importance weight is the Monte Carlo estimate of
    p(z | x_{t-1}, u) (FastSLAM 2.0; Grisetti et al. 2007);
@@ -46,6 +47,10 @@ REAL_MATCH_WINDOW = 4
 # a precise sensor (range sigma under a cell): the particle keeps its matched pose and each
 # update's importance weight is tempered, since its beams' errors are far from independent
 PRECISE_WEIGHT_GAIN = 0.3
+# a noisy sensor (range sigma of a cell or more): the matcher seeks the mode of likelihood x motion
+# prior, its log-likelihood halved: an end point's distance to the map is the difference of two
+# measurements of that noise (the scan's and the ones that built the map), so its variance is 2 sigma^2
+NOISY_MATCH_PRIOR = 0.5
 
 
 def _logodds(p):
@@ -82,6 +87,7 @@ class GridFastSLAM(Estimator):
         match_step_theta: float = 0.05
         match_levels: int = 4
         match_iterations: int = 5  # hill-climbing moves per level
+        match_prior: float = -1.0  # >0: the matcher maximises match_prior x log-likelihood + log motion prior (the proposal's mode); 0: GMapping's sum of beam likelihoods (the likelihood's mode); -1: 0.5 for a sensor noisier than a cell, else 0
         match_coarse_skip: int = 3  # coarse matching levels score every k-th likelihood beam
         match_window: int = -1  # likelihood window (cells) of the first matching level, halved per level; 0: the model's; -1: 4 on recorded data, 0 in simulation
         proposal_samples: int = 20
@@ -109,6 +115,8 @@ class GridFastSLAM(Estimator):
                 raise ValueError(f"proposal_draw must be 'auto', 'gaussian' or 'mode', got {self.proposal_draw!r}")
             if self.proposal_samples < 1 or self.max_beams < 1:
                 raise ValueError("proposal_samples and max_beams must be >= 1")
+            if self.match_prior < 0 and self.match_prior != -1:
+                raise ValueError(f"match_prior must be >= 0 or -1 (auto), got {self.match_prior}")
             if not 0.5 < self.occupy_prob < 1 or not 0 < self.free_prob < 0.5:
                 raise ValueError("need 0.5 < occupy_prob < 1 and 0 < free_prob < 0.5")
 
@@ -168,6 +176,11 @@ class GridFastSLAM(Estimator):
         # temper the weight of 90 beams whose errors are correlated (one wall, one map error)
         self.at_mode = c.proposal_draw == "mode" or (c.proposal_draw == "auto" and precise)
         self.weight_gain = float(c.weight_gain) if c.weight_gain >= 0 else (PRECISE_WEIGHT_GAIN if precise else 1.0)
+        # a precise sensor's likelihood dominates the motion prior wherever the scan constrains the
+        # pose, and the matcher must be free to jump to an old map at a loop (GMapping's likelihood
+        # mode); a noisy sensor's likelihood has flat ridges (a corridor seen by 20 beams), along
+        # which the likelihood's mode wanders: there the motion prior picks the point (MAP)
+        self.match_prior = float(c.match_prior) if c.match_prior >= 0 else (0.0 if precise else NOISY_MATCH_PRIOR)
         self.mp = mp
         # the matcher's levels: the coarse ones widen the window and sigma (up to match_window
         # cells at the first level, halving per level), the last one is the measurement model
@@ -277,7 +290,7 @@ class GridFastSLAM(Estimator):
             matched, _, frac = sc.scan_match(maps.pool, maps.table, moved, ranges, self.ca, self.sa, self.bidx,
                                              self.coarse_bidx, self.level_mp,
                                              c.match_step_xy, c.match_step_theta, c.match_levels, c.match_iterations,
-                                             self.lo, self.hi)
+                                             self.lo, self.hi, prev, o0, o1, self.alphas, self.match_prior)
             ok = frac >= c.match_min_fraction
         else:
             matched, ok = moved, np.zeros(N, dtype=np.bool_)

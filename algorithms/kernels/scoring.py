@@ -201,10 +201,12 @@ def _clamp_pose(x, y, lo, hi):
 
 @njit(cache=True, parallel=True)
 def scan_match(pool, table, start, ranges, ca, sa, bidx, coarse_bidx, level_mp, step_xy, step_th, levels, max_iter,
-               lo, hi):
+               lo, hi, prev, o0, o1, alphas, ll_gain):
     """Hill-climbing scan matcher (as GMapping's): from each start pose (N, 3) try +-step in x, y
-    and theta in particle p's own map, keep the best, halve the steps ``levels`` times. The score
-    is GMapping's: the sum of the beams' likelihoods. The coarse levels score the beams
+    and theta in particle p's own map, keep the best, halve the steps ``levels`` times. With
+    ``ll_gain`` 0 the score is GMapping's: the sum of the beams' likelihoods. With ``ll_gain`` > 0 it
+    is ``ll_gain`` x log-likelihood + log p(pose | prev[p], odometry o0 -> o1) (noise ``alphas``):
+    the mode of the FastSLAM 2.0 proposal rather than of the likelihood alone. The coarse levels score the beams
     ``coarse_bidx``; the last level scores ``bidx``. Level ``l`` scores with the model parameters
     ``level_mp[l]``, so the coarse levels can use a wider window and sigma (a wider basin) and the
     last one the measurement model itself.
@@ -214,7 +216,14 @@ def scan_match(pool, table, start, ranges, ca, sa, bidx, coarse_bidx, level_mp, 
     out = np.empty_like(start)
     best_ll = np.empty(N)
     frac = np.empty(N)
+    use_prior = ll_gain > 0
+    if use_prior:
+        rot1, trans, rot2 = decompose(o0, o1)
+        s_r1, s_t, s_r2 = motion_stds(rot1, trans, rot2, alphas)
+    else:
+        rot1, trans, rot2, s_r1, s_t, s_r2 = 0.0, 0.0, 0.0, 1.0, 1.0, 1.0
     for p in prange(N):
+        pose = np.empty(3)
         bx = start[p, 0]
         by = start[p, 1]
         bt = start[p, 2]
@@ -225,7 +234,12 @@ def scan_match(pool, table, start, ranges, ca, sa, bidx, coarse_bidx, level_mp, 
             use = bidx if lvl == levels - 1 else coarse_bidx
             mp = level_mp[lvl]
             if lvl == 0 or lvl == levels - 1 or level_mp[lvl, WIN] != level_mp[lvl - 1, WIN]:
-                _, bl, bm, bv = score_one(pool, table, p, bx, by, bt, ranges, ca, sa, use, mp, False)
+                a_, bl, bm, bv = score_one(pool, table, p, bx, by, bt, ranges, ca, sa, use, mp, use_prior)
+                if use_prior:
+                    pose[0] = bx
+                    pose[1] = by
+                    pose[2] = bt
+                    bl = ll_gain * a_ + log_motion_density(prev[p], pose, rot1, trans, rot2, s_r1, s_t, s_r2)
             back = -1  # the move undoing the last accepted one: it returns to a pose that scored less
             for _it in range(max_iter):
                 improved = False
@@ -248,7 +262,12 @@ def scan_match(pool, table, start, ranges, ca, sa, bidx, coarse_bidx, level_mp, 
                     else:
                         t = _wrap(t - sth)
                     xc, yc = _clamp_pose(x, y, lo, hi)
-                    _, l, m, v = score_one(pool, table, p, xc, yc, t, ranges, ca, sa, use, mp, False)
+                    a_, l, m, v = score_one(pool, table, p, xc, yc, t, ranges, ca, sa, use, mp, use_prior)
+                    if use_prior:
+                        pose[0] = xc
+                        pose[1] = yc
+                        pose[2] = t
+                        l = ll_gain * a_ + log_motion_density(prev[p], pose, rot1, trans, rot2, s_r1, s_t, s_r2)
                     if l > bl:
                         bl, bm, bv = l, m, v
                         bx, by, bt = xc, yc, t

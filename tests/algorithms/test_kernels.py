@@ -205,3 +205,34 @@ def test_a_beam_is_not_matched_to_a_wall_seen_from_behind():
         _, _, frac = sc.score_poses(maps.pool, maps.table, np.zeros(1, dtype=np.int64), pose, np.array([r]),
                                     np.cos(angles), np.sin(angles), np.arange(1, dtype=np.int64), mp, True)
         assert frac[0] == expect, (r, front)
+
+
+def test_the_matcher_seeks_the_likelihood_mode_or_with_a_prior_the_proposal_mode():
+    """In a corridor seen only across (beams at +-90 deg to two walls along x), the scan fixes y but
+    hardly x: the likelihood's only structure along x is the spacing of the wall's cells, so its
+    mode (GMapping's matcher, ll_gain 0) stays at the cell centre where the climb starts, 0.3 m
+    short of where the odometry says the robot went. With the motion prior (ll_gain > 0) the climb
+    reaches the mode of likelihood x prior: x from the odometry, y from the walls."""
+    logodds = np.full(SHAPE, -1.0, dtype=np.float32)
+    logodds[10, :] = 2.0  # walls along x at y = 1.05 and y = 3.55 (cell centres)
+    logodds[35, :] = 2.0
+    maps = maps_from_dense(logodds)
+    level_mp = np.tile(model_params(1), (4, 1))
+    angles = np.radians([-90.0, 90.0])
+    y_true = 2.3
+    ranges = np.array([y_true - 1.05, 3.55 - y_true])
+    bidx = np.arange(len(angles), dtype=np.int64)
+    prev = np.array([[2.05, y_true, 0.0]])
+    o0, o1 = np.zeros(3), np.array([0.3, 0.0, 0.0])  # the odometry says: 0.3 m along x, to x = 2.35
+    alphas = np.full(4, 0.01)
+    start = np.array([[2.05, y_true + 0.03, 0.0]])  # the motion sample: 0.3 m short in x, off in y
+    out = {}
+    for gain in (0.0, 0.5):
+        m, _, frac = sc.scan_match(maps.pool, maps.table, start, ranges, np.cos(angles), np.sin(angles), bidx, bidx,
+                                   level_mp, 0.1, 0.05, 4, 5, np.array([0.0, 0.0, -math.pi]),
+                                   np.array([5.1, 4.4, math.pi]), prev, o0, o1, alphas, gain)
+        assert frac[0] == 1.0
+        assert abs(m[0, 1] - y_true) < 0.01  # the walls fix y
+        out[gain] = m[0]
+    assert abs(out[0.0][0] - 2.05) < 1e-9  # x: the likelihood's mode where the climb began
+    assert abs(out[0.5][0] - 2.35) < 0.02  # x: the motion prior's
