@@ -246,7 +246,8 @@ def failures_table(df) -> pd.DataFrame:
     t = bad[[c for c in cols if c in bad]].copy()
     t["status"] = t["status"].map(lambda s: f"FAILED ({s})" if s in ("failed", "timeout") else s)
     t["error"] = t["error"].fillna("").map(lambda s: str(s)[:160])
-    return t
+    # in the order of the runs, not of the store's folder listing: a rerun renders the same table
+    return t.sort_values([c for c in ("status", "run", "dataset", "seed") if c in t], kind="stable").reset_index(drop=True)
 
 
 def real_table(df):

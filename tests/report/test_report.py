@@ -324,3 +324,17 @@ def test_colours_are_fixed_and_the_same_in_every_process():
     runs = {subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
                            env={**__import__('os').environ, "PYTHONHASHSEED": str(k)}).stdout.strip() for k in (1, 2, 3)}
     assert len(runs) == 1 and runs.pop() == colour("my-estimator")
+
+
+def test_the_unfinished_runs_table_is_in_run_order_whatever_order_the_store_lists_them():
+    from bench.report.tables import failures_table
+
+    rows = [("skipped", "ekf-slam", ds, seed, "no landmarks") for seed in (2, 0, 1) for ds in ("intel", "aces")]
+    rows.append(("failed", "fastslam", "aces", 1, "boom"))
+    df = pd.DataFrame(rows, columns=["status", "run", "dataset", "seed", "error"])
+    orders = [failures_table(df.sample(frac=1.0, random_state=k)) for k in range(3)]
+    for t in orders[1:]:
+        pd.testing.assert_frame_equal(t, orders[0])
+    t = orders[0]
+    assert list(zip(t["run"], t["dataset"], t["seed"])) == [("fastslam", "aces", 1)] + [
+        ("ekf-slam", ds, seed) for ds in ("aces", "intel") for seed in (0, 1, 2)]
