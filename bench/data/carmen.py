@@ -2,7 +2,13 @@
 
 Read: ``ODOM``, ``FLASER`` (180 deg front laser), ``ROBOTLASER1`` and ``RAWLASER1..4`` lines; one
 frame per laser line, in file order (timestamps may go backwards: file order is kept). A laser
-line's odometry is its own pose triple (FLASER, ROBOTLASER1) or the latest ``ODOM`` (RAWLASER).
+line's odometry is the ``ODOM`` lines' pose at its timestamp: interpolated between the two
+consecutive ODOM lines next to it in the file whose stamps bracket it (heading on the shorter
+arc), as the bag reader takes odometry at a scan's stamp. Where none do (no ODOM before or after
+it, time going backwards), or with ``odom_at="line"``, it is the line's own pose triple
+(FLASER, ROBOTLASER1) or the latest ODOM (RAWLASER). A logger that writes the latest ODOM into
+each laser line makes that pose stale: on ``aces.raw.log.gz`` by 0.11 s at the median, and by
+2.9 s across a gap in the laser while the robot turned 60 degrees.
 Ranges at or above the log's no-return value read as no return.
 
 Write: ``ODOM`` and ``ROBOTLASER1`` lines (which carry the beam geometry), so that other SLAM
@@ -62,18 +68,22 @@ def _count(path, lineno, tag, field, tok):
 
 
 def read_carmen(path, resolution: float = 0.05, max_range: float | None = None, relations: str | Path | None = "auto",
-                map_margin: float = 20.0, name: str | None = None) -> Dataset:
+                map_margin: float = 20.0, name: str | None = None, odom_at: str = "interpolate") -> Dataset:
     """Read a CARMEN log into a Dataset.
 
     ``max_range``: the no-return value; by default the largest range in the log (CARMEN logs write
     no-return as the sensor maximum). ``relations``: a Kuemmerle relations file, ``"auto"`` for
     ``<log stem>.relations`` beside the log, or None. The map spec spans the odometry plus
-    ``map_margin`` metres at ``resolution``.
+    ``map_margin`` metres at ``resolution``. ``odom_at``: ``"interpolate"`` (the ODOM lines' pose at
+    each laser line's timestamp, see the module doc) or ``"line"`` (the laser line's own pose).
     """
+    if odom_at not in ("interpolate", "line"):
+        raise DatasetError(f"odom_at {odom_at!r}: choose interpolate or line")
     path = Path(path)
     if not path.exists():
         raise DatasetError(located(path, None, "log file not found"))
     t, odom, scans = [], [], []
+    odo_lines, odo_before = [], []  # every ODOM line's (t, x, y, theta); the last ODOM before each laser line
     geom = None
     last_odom = None
     try:
@@ -88,6 +98,7 @@ def read_carmen(path, resolution: float = 0.05, max_range: float | None = None, 
                 if len(tok) < 8:
                     raise DatasetError(located(f"{path}:{lineno}", "ODOM", f"expected at least 8 fields (ODOM x y theta tv rv accel timestamp ...), got {len(tok)}"))
                 last_odom = _floats(path, lineno, tag, "x y theta", tok[1:4])
+                odo_lines.append((*_floats(path, lineno, tag, "timestamp", [tok[7]]), *last_odom))
                 continue
             if tag not in LASER_TAGS:
                 continue
@@ -133,6 +144,7 @@ def read_carmen(path, resolution: float = 0.05, max_range: float | None = None, 
                 raise DatasetError(located(f"{path}:{lineno}", tag, f"scan geometry changes mid-log ({g[1]} readings after {geom[1]})"))
             t.append(ts)
             odom.append(pose)
+            odo_before.append(len(odo_lines) - 1)
             scans.append(rr)
     except (OSError, EOFError, gzip.BadGzipFile) as e:
         raise DatasetError(located(path, None, f"cannot read log ({type(e).__name__}: {e})")) from None
@@ -154,12 +166,14 @@ def read_carmen(path, resolution: float = 0.05, max_range: float | None = None, 
     ranges = np.minimum(ranges, mr)
     lidar = LidarSpec(angles=angles, max_range=mr, min_range=0.0, range_sigma=0.01)
     odom = np.array(odom, float)
+    tt = np.array(t, float)
+    if odom_at == "interpolate" and len(odo_lines) > 1:
+        odom = _odometry_at(odom, tt, np.array(odo_lines, float), np.array(odo_before, np.int64))
     odom[:, 2] = wrap_angle(odom[:, 2])  # (-pi, pi], as algorithms.types promises
     lo = odom[:, :2].min(axis=0) - map_margin
     hi = odom[:, :2].max(axis=0) + map_margin
     shape = (int(math.ceil((hi[1] - lo[1]) / resolution)), int(math.ceil((hi[0] - lo[0]) / resolution)))
     spec = MapSpec(resolution, (float(lo[0]), float(lo[1])), shape)
-    tt = np.array(t, float)
     rel = None
     rel_path = None
     if relations == "auto":
@@ -176,6 +190,28 @@ def read_carmen(path, resolution: float = 0.05, max_range: float | None = None, 
         relations=rel, meta={"source": "carmen", "log": str(path), "relations_file": str(rel_path) if rel_path else None,
                              "laser": geom[0]}, source=str(path),
     )
+
+
+def _odometry_at(odom, t, odo, before):
+    """The laser lines' odometry (T, 3) at their timestamps ``t``: between two consecutive ODOM
+    lines (``odo`` rows: t, x, y, theta) that bracket ``t[k]`` in time, the last one before laser
+    line k in the file (``before[k]``) or its neighbour (a logger may write an ODOM line stamped
+    just after the scan before the scan); else ``odom[k]``, the line's own pose."""
+    out = odom.copy()
+    done = np.zeros(len(t), dtype=bool)
+    for shift in (0, -1, 1, -2):
+        j = before + shift
+        ok = ~done & (j >= 0) & (j + 1 < len(odo))
+        i = np.where(ok)[0]
+        a, b = odo[j[i]], odo[j[i] + 1]
+        inside = (b[:, 0] > a[:, 0]) & (a[:, 0] <= t[i]) & (t[i] <= b[:, 0])
+        i, a, b = i[inside], a[inside], b[inside]
+        f = (t[i] - a[:, 0]) / (b[:, 0] - a[:, 0])
+        out[i, 0] = a[:, 1] + f * (b[:, 1] - a[:, 1])
+        out[i, 1] = a[:, 2] + f * (b[:, 2] - a[:, 2])
+        out[i, 2] = a[:, 3] + f * wrap_angle(b[:, 3] - a[:, 3])
+        done[i] = True
+    return out
 
 
 def read_relations(path) -> np.ndarray:

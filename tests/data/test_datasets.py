@@ -189,3 +189,30 @@ def test_carmen_headings_are_wrapped_as_the_types_promise(tmp_path):
     log.write_text("".join(f"FLASER 2 1.0 1.0 {k * 0.1} 0 {pi} {k * 0.1} 0 {pi} {k}.0 h {k}.0\n" for k in range(3)))
     ds = read_carmen(log, relations=None)
     assert len(ds) == 3 and (ds.odom[:, 2] == math.pi).all()
+
+
+def test_carmen_odometry_is_taken_at_each_scans_timestamp(tmp_path):
+    """A laser line gets the ODOM lines' pose interpolated at its own timestamp (heading on the
+    shorter arc), also when the ODOM line written just before it is stamped after it; where no two
+    ODOM lines bracket it, and with odom_at="line", it keeps its own (stale) pose."""
+    import math
+
+    from bench.data.carmen import read_carmen
+
+    def flaser(t, x, th):
+        return f"FLASER 2 1.0 1.0 {x} 0 {th} {x} 0 {th} {t} h {t}\n"
+
+    log = tmp_path / "stale.log"
+    log.write_text("ODOM 0 0 3.0 0 0 0 1.0 h 1.0\n" + flaser(0.5, 0.0, 3.0)  # before any bracket: its own pose
+                   + "ODOM 1 0 -3.0 0 0 0 2.0 h 2.0\n" + flaser(1.25, 0.0, 3.0)  # a quarter of the way
+                   + "ODOM 2 0 -3.0 0 0 0 3.0 h 3.0\n" + flaser(2.5, 1.0, -3.0)  # the ODOM before it is later
+                   + "ODOM 3 0 -3.0 0 0 0 2.75 h 2.75\n")
+    ds = read_carmen(log, relations=None)
+    np.testing.assert_allclose(ds.odom[:, 0], [0.0, 0.25, 1.5], atol=1e-12)
+    turn = math.remainder(-3.0 - 3.0, 2 * math.pi)  # +0.283 rad through pi, not -6 rad
+    assert ds.odom[1, 2] == pytest.approx(math.remainder(3.0 + 0.25 * turn, 2 * math.pi))
+    assert ds.odom[0, 2] == pytest.approx(3.0) and ds.odom[2, 2] == pytest.approx(-3.0)
+    line = read_carmen(log, relations=None, odom_at="line")
+    np.testing.assert_allclose(line.odom[:, 0], [0.0, 0.0, 1.0])
+    with pytest.raises(DatasetError, match="odom_at 'nearest': choose interpolate or line"):
+        read_carmen(log, odom_at="nearest")

@@ -25,6 +25,9 @@ def aces_pair():
 
 
 def test_aces_bag_reads_as_the_carmen_log_does(aces_pair):
+    from bench.data.carmen import read_carmen
+    from conftest import SHARED
+
     bag, b, c = aces_pair
     assert len(b) == len(c) == 7374
     assert np.abs(b.t - c.t).max() <= 1e-6
@@ -33,14 +36,16 @@ def test_aces_bag_reads_as_the_carmen_log_does(aces_pair):
     assert b.lidar.max_range == c.lidar.max_range
     np.testing.assert_array_equal(b.relations, c.relations)  # the same relation matches
     assert b.recorded and b.meta["pose_frame"] == "base"  # identity mounting on /tf_static
-    # odometry: the CARMEN laser line carries the last odometry message the logger received, which
-    # on 136 scans is stamped after the scan; the bag, ordered by stamp, gives the one before it
+    # odometry: both readers take it at each scan's stamp, between the odometry messages around it
+    np.testing.assert_allclose(b.odom, c.odom, rtol=0, atol=1e-9)
+    # the CARMEN laser line itself carries the last odometry message the logger received, which on
+    # 136 scans is stamped after the scan; the bag, ordered by stamp, gives the one before it
+    line = read_carmen(SHARED / "real" / "aces.raw.log.gz", odom_at="line")
     latest = read_rosbag(bag, odom_at="latest")
-    same = np.abs(latest.odom[:, :2] - c.odom[:, :2]).max(axis=1) < 1e-6
+    same = np.abs(latest.odom[:, :2] - line.odom[:, :2]).max(axis=1) < 1e-6
     assert (~same).sum() == 136  # 1.8 % of the scans
-    # at each scan's stamp (the default) the odometry lies between the messages around it
-    d = np.hypot(*(b.odom[:, :2] - c.odom[:, :2]).T)
-    assert np.median(d) < 0.05 and d.max() < 0.4
+    d = np.hypot(*(line.odom[:, :2] - c.odom[:, :2]).T)  # the line's pose is stale by up to 0.38 m
+    assert np.median(d) < 0.05 and 0.3 < d.max() < 0.4
 
 
 @pytest.mark.slow
