@@ -229,10 +229,10 @@ def test_evaluate_scores_a_slam_systems_tf_in_a_bag_against_our_ground_truth(tmp
 
 
 def test_a_fixed_seed_run_on_the_bag_equals_the_log_run_where_their_numbers_agree(aces_pair):
-    """The bag and the CARMEN log differ in two documented ways: 136 odometry readings (the log's
-    laser lines carry the odometry message received last, the bag keeps only stamps) and the beam
-    angles (the bag's angle_min / angle_increment are float32: 1.7e-7 rad), and the map grid
-    follows from the odometry's extent. With those numbers the same, a fixed-seed fastslam run
+    """The bag and the CARMEN log differ in two documented ways: the beam angles (the bag's
+    angle_min / angle_increment are float32: 1.7e-7 rad) and the map grid, which follows from the
+    odometry's extent (the odometry itself agrees: both readers take it at the scan's stamp). With
+    those numbers the same, a fixed-seed fastslam run
     scores the same relation error to 1e-9: the ranges (float32), stamps, relation matches and every
     other step of the pipeline agree."""
     import dataclasses
