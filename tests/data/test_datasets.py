@@ -216,3 +216,22 @@ def test_carmen_odometry_is_taken_at_each_scans_timestamp(tmp_path):
     np.testing.assert_allclose(line.odom[:, 0], [0.0, 0.0, 1.0])
     with pytest.raises(DatasetError, match="odom_at 'nearest': choose interpolate or line"):
         read_carmen(log, odom_at="nearest")
+
+
+def test_the_aces_relations_are_a_grid_search_around_the_odometry(shared_data):
+    """What the README says the ACES relations can resolve: each is the log's odometry increment
+    (the laser lines' own poses) plus a correction whose length is a 5 cm lattice length in 86 % of
+    the 1279 relations (37 % are the odometry itself) and whose heading is a multiple of 0.25 deg
+    (plus 0.04 deg) in 87 %."""
+    from bench.score.metrics import _between
+
+    ds = read_carmen(shared_data / "real" / "aces.raw.log.gz", odom_at="line")
+    R = ds.relations
+    d = _between(ds.odom[R[:, 0].astype(int)], ds.odom[R[:, 1].astype(int)])
+    n = np.hypot(*(R[:, 2:4] - d[:, :2]).T)
+    lengths = 0.05 * np.sqrt(np.array(sorted({a * a + b * b for a in range(40) for b in range(40)})))
+    on_lattice = np.abs(n[:, None] - lengths[None, :]).min(axis=1) < 1e-4
+    turn = np.degrees(np.angle(np.exp(1j * (R[:, 4] - d[:, 2])))) - 0.04
+    on_steps = np.abs(turn / 0.25 - np.round(turn / 0.25)) < 0.02
+    assert len(R) == 1279 and (n < 1e-4).sum() == 467
+    assert on_lattice.mean() > 0.85 and on_steps.mean() > 0.85
