@@ -12,3 +12,63 @@ Modules:
 Random numbers never come from numba's global generator: callers draw them from a seeded
 ``numpy.random.Generator`` and pass the arrays in.
 """
+import hashlib as _hashlib
+import os as _os
+import shutil as _shutil
+import time as _time
+from contextlib import contextmanager as _contextmanager
+from pathlib import Path as _Path
+
+import numba as _numba
+
+CACHE_PREFIX = "numba-"
+STALE_AFTER_S = 86400.0  # other versions' cache folders untouched this long are removed
+
+
+def source_hash(folder=None) -> str:
+    """Content hash (12 hex digits) of every ``*.py`` file in ``folder`` (default: this package)."""
+    folder = _Path(__file__).parent if folder is None else _Path(folder)
+    h = _hashlib.sha1()
+    for f in sorted(folder.glob("*.py")):
+        h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
+    return h.hexdigest()[:12]
+
+
+def _newest_mtime(folder: _Path) -> float:
+    return max([folder.stat().st_mtime] + [f.stat().st_mtime for f in folder.rglob("*")])
+
+
+@_contextmanager
+def cache_keyed_on_sources(folder):
+    """Compile-cache the ``cache=True`` kernels decorated inside this block in
+    ``folder/__pycache__/numba-<hash of folder's sources>``; other hashes' folders that no process
+    has written to for a day are removed (a younger one may belong to a run still going).
+
+    numba keys a cached kernel on its own file only: a kernel that inlines or calls a function
+    of another module keeps the old machine code after that module is edited (or checked out at
+    another commit), silently. Keying the folder on all the sources makes any edit a fresh cache.
+    A ``NUMBA_CACHE_DIR`` set by the user is left alone; where the folder cannot be written numba
+    falls back to its own locations."""
+    if _os.environ.get("NUMBA_CACHE_DIR"):
+        yield None
+        return
+    root = _Path(folder) / "__pycache__"
+    path = root / f"{CACHE_PREFIX}{source_hash(folder)}"
+    now = _time.time()
+    for old in root.glob(f"{CACHE_PREFIX}*"):
+        try:
+            stale = old != path and old.is_dir() and now - _newest_mtime(old) > STALE_AFTER_S
+        except OSError:
+            continue
+        if stale:
+            _shutil.rmtree(old, ignore_errors=True)
+    before = _numba.config.CACHE_DIR
+    _numba.config.CACHE_DIR = str(path)
+    try:
+        yield path
+    finally:
+        _numba.config.CACHE_DIR = before
+
+
+with cache_keyed_on_sources(_Path(__file__).parent) as CACHE_DIR:
+    from . import landmarks, motion, raycast, resample, scoring, tilemap  # noqa: F401,E402
