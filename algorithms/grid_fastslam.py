@@ -44,6 +44,17 @@ REAL_USABLE_RANGE = 15.0
 # the scan matcher on recorded data: real odometry errs by more than a cell between updates, so
 # the first matching level searches a 4-cell window (its sigma widened with it)
 REAL_MATCH_WINDOW = 4
+# the measurement model on recorded data, as GMapping's matcher: a beam scores exp(-d^2 / 0.05),
+# a Gaussian of std 0.158 m, on its 0.05 m cells. A real scan's end points miss the particle's map
+# by that map's own registration errors (every pose that built it was off by a cell or so), not
+# by the sensor's centimetre
+REAL_SIGMA = 0.15
+# a cell stays a wall while over 1 in 10 of the beams that reach it end there (GMapping's
+# fullness threshold 0.1): log-odds l_occ n + l_free m > 0 with occupy_prob 0.9 and free_prob
+# 0.44 is n / (n + m) > 0.099. With 0.35 it took 1 in 4.5, so a wall that beams graze or cross
+# (a corridor seen end-on, a door, a person) turned free sooner
+REAL_FREE_PROB = 0.44
+SIM_FREE_PROB = 0.35
 # a precise sensor (range sigma under a cell): the particle keeps its matched pose and each
 # update's importance weight is tempered, since its beams' errors are far from independent
 PRECISE_WEIGHT_GAIN = 0.3
@@ -70,7 +81,7 @@ class GridFastSLAM(Estimator):
         correct_weights: bool = False
         model: str = "field"  # likelihood field, or "beam"
         max_beams: int = 90  # beams used in likelihoods (evenly subsampled); the map uses all
-        sigma: float = 0.0  # likelihood std (m); 0: max(range sigma, map resolution)
+        sigma: float = 0.0  # likelihood std (m); 0: max(range sigma, map resolution), and on recorded data at least 0.15 m
         window: int = 0  # likelihood-field search window (cells); 0: from sigma
         subcell: bool = True  # a cell sits at the mean of the end points that hit it, not at its centre
         front_check: int = -1  # match a beam only to cells seen from the free side (1 / 0); -1: when the range sigma is under a cell
@@ -98,7 +109,7 @@ class GridFastSLAM(Estimator):
         bend: bool = True  # final trajectory between updates: the odometry bent to meet both updates (False: it jumps at the next)
         usable_range: float = -1.0  # beams beyond it are free space only; 0: the sensor's max range; -1: 15 m on recorded data, else 0
         occupy_prob: float = 0.9
-        free_prob: float = 0.35
+        free_prob: float = -1.0  # inverse sensor model of a cell a beam crosses; -1: 0.44 on recorded data, 0.35 in simulation
         resolution: float = 0.0  # 0: the setup map's resolution
         motion_alphas: tuple = ()  # odometry noise (a1..a4, Probabilistic Robotics 5.4); empty: the dataset's
 
@@ -117,8 +128,8 @@ class GridFastSLAM(Estimator):
                 raise ValueError("proposal_samples and max_beams must be >= 1")
             if self.match_prior < 0 and self.match_prior != -1:
                 raise ValueError(f"match_prior must be >= 0 or -1 (auto), got {self.match_prior}")
-            if not 0.5 < self.occupy_prob < 1 or not 0 < self.free_prob < 0.5:
-                raise ValueError("need 0.5 < occupy_prob < 1 and 0 < free_prob < 0.5")
+            if not 0.5 < self.occupy_prob < 1 or not (0 < self.free_prob < 0.5 or self.free_prob == -1):
+                raise ValueError("need 0.5 < occupy_prob < 1 and 0 < free_prob < 0.5 (or -1: from the data kind)")
 
     # ------------------------------------------------------------------ setup
     def reset(self, setup: Setup, rng: np.random.Generator) -> None:
@@ -151,7 +162,8 @@ class GridFastSLAM(Estimator):
         self.bidx = np.unique(np.linspace(0, B - 1, min(c.max_beams, B)).round().astype(np.int64))
         self.coarse_bidx = self.bidx[:: max(1, c.match_coarse_skip)].copy()
         match_window = c.match_window if c.match_window >= 0 else (REAL_MATCH_WINDOW if rec else 0)
-        sigma = c.sigma if c.sigma > 0 else max(lid.range_sigma, res)
+        sigma = c.sigma if c.sigma > 0 else max(lid.range_sigma, res, REAL_SIGMA if rec else 0.0)
+        self.free_prob = float(c.free_prob) if c.free_prob > 0 else (REAL_FREE_PROB if rec else SIM_FREE_PROB)
         window = c.window if c.window > 0 else int(min(4, max(1, math.ceil(sigma / res - 1e-9))))
         mp = np.zeros(sc.N_PARAMS)
         mp[sc.OX], mp[sc.OY] = spec.origin
@@ -204,7 +216,7 @@ class GridFastSLAM(Estimator):
         if self.alphas.shape != (4,) or (self.alphas < 0).any():
             raise ValueError("motion_alphas needs 4 non-negative numbers (a1, a2, a3, a4)")
         N = c.particles
-        self.maps = TiledMaps(spec, N, _logodds(c.free_prob), _logodds(c.occupy_prob))
+        self.maps = TiledMaps(spec, N, _logodds(self.free_prob), _logodds(c.occupy_prob))
         self.poses = np.tile(np.asarray(setup.initial_pose, float), (N, 1))
         self.logw = np.zeros(N)
         self.last_odom = None

@@ -438,3 +438,30 @@ def test_gated_grid_fastslam_reports_the_bent_trajectory_and_the_same_update_pos
     (a, upd), (b, _) = runs[True], runs[False]
     assert 0 < upd.sum() < len(upd)
     assert np.allclose(a[upd], b[upd]) and not np.allclose(a, b)
+
+
+def test_the_likelihood_and_the_wall_test_follow_the_data_kind():
+    """On recorded data the likelihood's sigma is at least GMapping's 0.15 m and a cell stays a wall
+    while over 1 in 10 of the beams reaching it end there (free_prob 0.44); a simulation keeps the
+    sensor's sigma (or a cell) and free_prob 0.35; either is overridable."""
+    import dataclasses
+    import math
+
+    from algorithms.kernels import scoring as sc
+
+    setup = dataset_for("scene_1", seed=0, sensor="lidar-2d").setup()
+    real = dataclasses.replace(setup, recorded=True)
+    res = setup.map_spec.resolution
+    for s, sigma, free in ((setup, max(setup.lidar.range_sigma, res), 0.35), (real, max(0.15, res), 0.44)):
+        est = ESTIMATORS.create("fastslam", particles=2)
+        est.reset(s, np.random.default_rng(0))
+        assert est.mp[sc.SIGMA] == pytest.approx(sigma) and est.free_prob == free
+        assert est.maps.l_free == pytest.approx(math.log(free / (1 - free)))
+    # the wall test: hits n and crossings m leave a cell occupied while n / (n + m) > 0.099
+    l_occ, l_free = math.log(0.9 / 0.1), math.log(0.44 / 0.56)
+    assert 1 * l_occ + 9 * l_free > 0 > 1 * l_occ + 10 * l_free
+    est = ESTIMATORS.create("fastslam", particles=2, sigma=0.08, free_prob=0.3)
+    est.reset(real, np.random.default_rng(0))
+    assert est.mp[sc.SIGMA] == 0.08 and est.free_prob == 0.3
+    with pytest.raises(ValueError, match="free_prob"):
+        ESTIMATORS.create("fastslam", free_prob=0.6)

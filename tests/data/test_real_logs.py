@@ -33,11 +33,13 @@ def test_fastslam_closes_the_first_aces_loop_with_default_parameters(aces_slice)
     odo = relation_error(ds.odom, ds.relations)["rel_trans_mean"]
     err = relation_error(traj, ds.relations)
     loop_err = relation_error(traj, loops)["rel_trans_mean"]
-    # measured on this slice with seeds 0-9: 0.036-0.062 m over all relations (seed 0: 0.052; dead
-    # reckoning 0.163 m) and 0.08-2.9 m on the loop-closure pairs (seed 0: 1.88 m, median 1.5 m;
-    # dead reckoning 13.3 m), 0.69 deg: the loop is caught, but most seeds come back a metre or
-    # two short along the corridor (issue 10's notes). Before the turn-on-the-spot motion model the
-    # loop pairs gave a median of 0.87 m, and one seed in ten lost the map (17.3 m)
+    # measured on this slice with seeds 0-9: 0.038-0.056 m over all relations (seed 0: 0.040; dead
+    # reckoning 0.163 m) and 0.11-1.96 m on the loop-closure pairs (seed 0: 0.32 m, median 1.0 m;
+    # dead reckoning 13.3 m), 0.70-0.77 deg: the loop is caught, but half the seeds come back a
+    # metre or more short along the corridor (issue 10's notes). With the sensor's 0.05 m likelihood
+    # and free_prob 0.35 (before GMapping's 0.15 m and wall test) the slice gave 0.036-0.062 m and
+    # loop pairs 0.08-2.9 m (median 1.5 m); before the turn-on-the-spot motion model one seed in
+    # ten lost the map (17.3 m)
     assert err["rel_trans_mean"] < 0.065, err
     assert err["rel_trans_mean"] < 0.6 * odo
     assert loop_err < 2.5, loop_err
