@@ -457,9 +457,15 @@ def test_the_likelihood_and_the_wall_test_follow_the_data_kind():
         est.reset(s, np.random.default_rng(0))
         assert est.mp[sc.SIGMA] == pytest.approx(sigma) and est.free_prob == free
         assert est.maps.l_free == pytest.approx(math.log(free / (1 - free)))
-    # the wall test: hits n and crossings m leave a cell occupied while n / (n + m) > 0.099
-    l_occ, l_free = math.log(0.9 / 0.1), math.log(0.44 / 0.56)
-    assert 1 * l_occ + 9 * l_free > 0 > 1 * l_occ + 10 * l_free
+    # the wall test, in the recorded-data estimator's own map: a cell hit once by a beam along x
+    # stays a wall through 9 longer beams that cross it (1 in 10 ended there) and is free at the 10th
+    x0, y0 = real.map_spec.origin
+    pose = np.array([[x0 + 10 * res, y0 + 10.5 * res, 0.0]])
+    ca, sa, first = np.ones(1), np.zeros(1), np.array([0])
+    est.maps.integrate(pose, np.array([20.5 * res]), ca, sa, 100.0, 100.0, particles=first)
+    for crossings in range(1, 11):
+        est.maps.integrate(pose, np.array([25.5 * res]), ca, sa, 100.0, 100.0, particles=first)
+        assert (est.maps.logodds(0)[10, 30] > 0) == (crossings <= 9), crossings
     est = ESTIMATORS.create("fastslam", particles=2, sigma=0.08, free_prob=0.3)
     est.reset(real, np.random.default_rng(0))
     assert est.mp[sc.SIGMA] == 0.08 and est.free_prob == 0.3
