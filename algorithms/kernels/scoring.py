@@ -28,7 +28,7 @@ N_PARAMS = 17
 MODEL_FIELD = 0
 MODEL_BEAM = 1
 _FAR = 1e30  # 'no occupied cell in the window' (finite: these kernels use fastmath)
-MAX_WINDOW = 8
+MAX_WINDOW = 16
 FRONT_STEP = 1.4142135623730951  # cells back along the beam to the cell that must be free
 
 
@@ -65,6 +65,26 @@ def _front_free(pool, table, p, i, j, ux, uy, rows, cols):
 
 
 @njit(cache=True, fastmath=True, inline="always")
+def _cell_d2(pool, table, p, i, j, fx, fy, subcell):
+    """Squared distance (cells) from (fx, fy) to occupied cell (i, j), or _FAR when it is not."""
+    t = table[p, i >> TILE_SHIFT, j >> TILE_SHIFT]
+    li = i & TILE_MASK
+    lj = j & TILE_MASK
+    if pool[t, LOGODDS, li, lj] <= 0:
+        return _FAR
+    if subcell:
+        n = pool[t, HITS, li, lj]
+        mx = j + (pool[t, SUM_X, li, lj] / n if n > 0 else 0.5)
+        my = i + (pool[t, SUM_Y, li, lj] / n if n > 0 else 0.5)
+    else:
+        mx = j + 0.5
+        my = i + 0.5
+    ddx = mx - fx
+    ddy = my - fy
+    return ddx * ddx + ddy * ddy
+
+
+@njit(cache=True, fastmath=True, inline="always")
 def _nearest_d2(pool, table, p, ci, cj, fx, fy, w, rows, cols, ux, uy, subcell, front):
     """Squared distance (cells) from the end point (fx, fy) to the nearest occupied cell (log-odds
     > 0) in the (2w+1)^2 window around cell (ci, cj), or _FAR when there is none.
@@ -72,36 +92,45 @@ def _nearest_d2(pool, table, p, ci, cj, fx, fy, w, rows, cols, ux, uy, subcell, 
     A cell's position is the mean of the end points that hit it (``subcell``; GMapping's cells do
     the same), which removes the map's discretisation from the score, or its centre. With
     ``front`` a cell counts only when the cell before it along the beam (ux, uy) is not occupied,
-    so a beam is never matched to the far side of a wall or to the inside of a thick one."""
+    so a beam is never matched to the far side of a wall or to the inside of a thick one.
+
+    The window is searched in square rings outward from (ci, cj). Every point of a cell in ring r
+    lies at least r - 1 + m cells from the end point (m: its distance to the nearest side of its
+    own cell), so once the best distance is below that bound no outer ring can beat it and the
+    search stops: the result is the window's minimum, at the cost of the few rings around the end
+    point where the map has a wall (a wide matching window costs little more than a narrow one)."""
     best = _FAR
-    i_lo = max(ci - w, 0)
-    i_hi = min(ci + w, rows - 1)
-    j_lo = max(cj - w, 0)
-    j_hi = min(cj + w, cols - 1)
-    for i in range(i_lo, i_hi + 1):
-        ti = i >> TILE_SHIFT
-        li = i & TILE_MASK
-        j = j_lo
-        while j <= j_hi:  # each row split where it crosses into the next tile: one lookup per run
-            t = table[p, ti, j >> TILE_SHIFT]
-            j_end = min(j_hi, j | TILE_MASK)
-            for jj in range(j, j_end + 1):
-                lj = jj & TILE_MASK
-                if pool[t, LOGODDS, li, lj] <= 0:
-                    continue
-                if subcell:
-                    n = pool[t, HITS, li, lj]
-                    mx = jj + (pool[t, SUM_X, li, lj] / n if n > 0 else 0.5)
-                    my = i + (pool[t, SUM_Y, li, lj] / n if n > 0 else 0.5)
-                else:
-                    mx = jj + 0.5
-                    my = i + 0.5
-                ddx = mx - fx
-                ddy = my - fy
-                d2 = ddx * ddx + ddy * ddy
-                if d2 < best and (not front or _front_free(pool, table, p, i, jj, ux, uy, rows, cols)):
+    ox = fx - cj
+    oy = fy - ci
+    m = min(min(ox, 1.0 - ox), min(oy, 1.0 - oy))
+    for r in range(w + 1):
+        lb = r - 1 + m - 1e-6
+        if lb > 0 and best < lb * lb:
+            break
+        if r == 0:
+            if 0 <= ci < rows and 0 <= cj < cols:
+                d2 = _cell_d2(pool, table, p, ci, cj, fx, fy, subcell)
+                if d2 < best and (not front or _front_free(pool, table, p, ci, cj, ux, uy, rows, cols)):
                     best = d2
-            j = j_end + 1
+            continue
+        j_lo = max(cj - r, 0)
+        j_hi = min(cj + r, cols - 1)
+        for i in (ci - r, ci + r):  # the ring's bottom and top rows
+            if i < 0 or i >= rows:
+                continue
+            for j in range(j_lo, j_hi + 1):
+                d2 = _cell_d2(pool, table, p, i, j, fx, fy, subcell)
+                if d2 < best and (not front or _front_free(pool, table, p, i, j, ux, uy, rows, cols)):
+                    best = d2
+        i_lo = max(ci - r + 1, 0)
+        i_hi = min(ci + r - 1, rows - 1)
+        for j in (cj - r, cj + r):  # its left and right columns, corners excluded
+            if j < 0 or j >= cols:
+                continue
+            for i in range(i_lo, i_hi + 1):
+                d2 = _cell_d2(pool, table, p, i, j, fx, fy, subcell)
+                if d2 < best and (not front or _front_free(pool, table, p, i, j, ux, uy, rows, cols)):
+                    best = d2
     return best
 
 

@@ -88,7 +88,7 @@ def field_reference(logodds, pose, ranges, angles, mp, mean_xy=None):
 
 
 @settings(max_examples=60, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), window=st.integers(1, 3), density=st.floats(0.0, 0.4),
+@given(seed=st.integers(0, 2**32 - 1), window=st.integers(1, sc.MAX_WINDOW), density=st.floats(0.0, 0.4),
        subcell=st.booleans(), front=st.booleans())
 def test_likelihood_field_score_matches_its_definition(seed, window, density, subcell, front):
     rng = np.random.default_rng(seed)
