@@ -55,6 +55,13 @@ REAL_SIGMA = 0.15
 # (a corridor seen end-on, a door, a person) turned free sooner
 REAL_FREE_PROB = 0.44
 SIM_FREE_PROB = 0.35
+# the loop level on recorded data: a particle that comes back to a place it mapped long ago is off
+# by the drift of the whole loop, beyond the reach of the narrow levels (they start at 4 cells).
+# Before them, the scan is fitted within a 16-cell window (0.8 m) to the cells first hit more than
+# LOOP_AGE_RANGES usable ranges of travel ago (a place the scan cannot have seen from the path just
+# driven), and the move is kept when over half the beams end near such a cell
+REAL_LOOP_WINDOW = 16
+LOOP_AGE_RANGES = 2.0
 # a precise sensor (range sigma under a cell): the particle keeps its matched pose and each
 # update's importance weight is tempered, since its beams' errors are far from independent
 PRECISE_WEIGHT_GAIN = 0.3
@@ -101,6 +108,11 @@ class GridFastSLAM(Estimator):
         match_prior: float = -1.0  # >0: the matcher maximises match_prior x log-likelihood + log motion prior (the proposal's mode); 0: GMapping's sum of beam likelihoods (the likelihood's mode); -1: 0.5 for a sensor noisier than a cell, else 0
         match_coarse_skip: int = 3  # coarse matching levels score every k-th likelihood beam
         match_window: int = -1  # likelihood window (cells) of the first matching level, halved per level; 0: the model's; -1: 4 on recorded data, 0 in simulation
+        loop_window: int = -1  # window (cells) of the loop level, fitted to the map first hit loop_age m of travel ago; 0: off; -1: 16 on recorded data, 0 in simulation
+        loop_age: float = -1.0  # m of odometry travel after which a mapped cell counts as old; -1: 2 x the usable range
+        loop_iterations: int = 10  # hill-climbing moves of the loop level (at the first level's steps)
+        loop_min_fraction: float = 0.5  # keep the loop level's move when at least this fraction of beams ends near an old cell
+        loop_ratio: float = 4.0  # ... and the loop hypothesis explains over this many times the beams by old cells that the plain match does
         proposal_samples: int = 20
         proposal_draw: str = "auto"  # "gaussian": draw the new pose from the fitted Gaussian; "mode": keep the matched pose (GMapping); "auto": mode for a sensor precise to under a cell
         proposal_sigma: tuple = (0.0, 0.0, 0.01)  # x, y (m; 0: half a cell), theta (rad)
@@ -128,6 +140,10 @@ class GridFastSLAM(Estimator):
                 raise ValueError("proposal_samples and max_beams must be >= 1")
             if self.match_prior < 0 and self.match_prior != -1:
                 raise ValueError(f"match_prior must be >= 0 or -1 (auto), got {self.match_prior}")
+            if not 0 <= self.loop_min_fraction <= 1:
+                raise ValueError(f"loop_min_fraction must be in [0, 1], got {self.loop_min_fraction}")
+            if self.loop_window > sc.MAX_WINDOW:
+                raise ValueError(f"loop_window must be at most {sc.MAX_WINDOW} cells, got {self.loop_window}")
             if not 0.5 < self.occupy_prob < 1 or not (0 < self.free_prob < 0.5 or self.free_prob == -1):
                 raise ValueError("need 0.5 < occupy_prob < 1 and 0 < free_prob < 0.5 (or -1: from the data kind)")
 
@@ -202,6 +218,15 @@ class GridFastSLAM(Estimator):
             wl = max(window, min(sc.MAX_WINDOW, int(match_window) >> lvl))
             self.level_mp[lvl, sc.WIN] = wl
             self.level_mp[lvl, sc.SIGMA] = sigma * wl / window
+        # the loop level: the first level's model, widened to loop_window cells, counting old cells only
+        loop_window = c.loop_window if c.loop_window >= 0 else (REAL_LOOP_WINDOW if rec else 0)
+        self.loop_age = float(c.loop_age) if c.loop_age > 0 else LOOP_AGE_RANGES * self.usable_range
+        self.loop_mp = mp.copy()
+        self.loop_mp[sc.WIN] = 0.0
+        self.loop_window = int(loop_window)
+        if self.loop_window > 0:
+            self.loop_mp[sc.SIGMA] = sigma * max(self.loop_window, window) / window
+        self.travel = 0.0  # odometry path length so far (m): the stamp of the cells a scan hits first
         ps = np.array(c.proposal_sigma, float)
         if len(ps) != 3:
             raise ValueError("proposal_sigma needs 3 numbers (x, y, theta)")
@@ -272,6 +297,7 @@ class GridFastSLAM(Estimator):
         o0, o1 = self.last_odom, odom
         self.last_odom = odom.copy()
         d = o1 - o0
+        self.travel += math.hypot(d[0], d[1])
         self.since_update += (math.hypot(d[0], d[1]), abs(math.remainder(d[2], 2 * math.pi)))
         if self.since_update[0] < self.linear_update and self.since_update[1] < self.angular_update:
             # between updates the particles follow the odometry (no noise): the noise of the whole
@@ -299,10 +325,14 @@ class GridFastSLAM(Estimator):
                 self.logw += dlogw
         maps = self.maps
         if c.match:
+            oldest = self.travel - self.loop_age
+            self.loop_mp[sc.WIN] = self.loop_window if oldest > 0 else 0
+            self.loop_mp[sc.OLDEST] = oldest
             matched, _, frac = sc.scan_match(maps.pool, maps.table, moved, ranges, self.ca, self.sa, self.bidx,
                                              self.coarse_bidx, self.level_mp,
                                              c.match_step_xy, c.match_step_theta, c.match_levels, c.match_iterations,
-                                             self.lo, self.hi, prev, o0, o1, self.alphas, self.match_prior)
+                                             self.lo, self.hi, prev, o0, o1, self.alphas, self.match_prior,
+                                             self.loop_mp, c.loop_iterations, c.loop_min_fraction, c.loop_ratio)
             ok = frac >= c.match_min_fraction
         else:
             matched, ok = moved, np.zeros(N, dtype=np.bool_)
@@ -315,7 +345,8 @@ class GridFastSLAM(Estimator):
         wu = weigh_and_resample(self.logw, c.resample_threshold, rng)
         w, ess = wu.w, wu.ess
         estimate = new[wu.best].copy()
-        maps.integrate(new, ranges, self.ca, self.sa, self.max_range, self.usable_range, self.min_range)
+        maps.integrate(new, ranges, self.ca, self.sa, self.max_range, self.usable_range, self.min_range,
+                       stamp=self.travel)
         mean = w @ new[:, :2]
         spread = float(np.sqrt(np.sum(w * np.sum((new[:, :2] - mean) ** 2, axis=1))))
         resampled = wu.idx is not None

@@ -61,8 +61,8 @@ class TiledMaps:
         self.nfree += new - old
 
     def integrate(self, poses: np.ndarray, ranges: np.ndarray, ca, sa, max_range, usable_range, min_range=0.0,
-                  particles: np.ndarray | None = None):
-        """Add one scan at each particle's pose (poses (N, 3))."""
+                  particles: np.ndarray | None = None, stamp: float = 0.0):
+        """Add one scan at each particle's pose (poses (N, 3)); cells it hits first get ``stamp``."""
         ox, oy = self.spec.origin
         res = self.spec.resolution
         table = self.table if particles is None else self.table[particles]
@@ -74,7 +74,8 @@ class TiledMaps:
             self._grow(total - self.nfree)
         self.nfree = k.assign_cow(self.pool, table, self.refcnt, need, self.free_stack, self.nfree, total)
         k.integrate_scans(self.pool, table, self.refcnt, poses, ranges, ca, sa, ox, oy, res, self.rows, self.cols,
-                          max_range, usable_range, min_range, self.l_free, self.l_occ, self.l_min, self.l_max)
+                          max_range, usable_range, min_range, self.l_free, self.l_occ, self.l_min, self.l_max,
+                          float(stamp))
         if particles is not None:
             self.table[particles] = table
 
@@ -89,7 +90,8 @@ class TiledMaps:
         return k.dense_of(self.pool, self.table, int(p), self.rows, self.cols, k.LOGODDS)
 
     def dense(self, p: int, channel: int) -> np.ndarray:
-        """One channel of particle p's grid (``kernels.tilemap.LOGODDS``, ``SUM_X``, ``SUM_Y``, ``HITS``)."""
+        """One channel of particle p's grid (``kernels.tilemap.LOGODDS``, ``SUM_X``, ``SUM_Y``, ``HITS``,
+        ``STAMP``)."""
         return k.dense_of(self.pool, self.table, int(p), self.rows, self.cols, int(channel))
 
     def probability(self, p: int) -> np.ndarray:

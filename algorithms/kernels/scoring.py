@@ -20,11 +20,12 @@ from numba import njit, prange
 
 from .motion import _wrap, decompose, log_motion_density, motion_stds
 from .raycast import dda_init, dda_step
-from .tilemap import HITS, LOGODDS, SUM_X, SUM_Y, TILE_MASK, TILE_SHIFT, tile_get
+from .tilemap import HITS, LOGODDS, STAMP, SUM_X, SUM_Y, TILE_MASK, TILE_SHIFT, tile_get
 
-# indices into the model parameter array
-OX, OY, RES, ROWS, COLS, MAXR, MINR, SIGMA, ZHIT, ZRAND, WIN, MODEL, ZSHORT, LSHORT, GAIN, SUBCELL, FRONT = range(17)
-N_PARAMS = 17
+# indices into the model parameter array; OLDEST > 0: only cells first hit at a stamp below it count
+(OX, OY, RES, ROWS, COLS, MAXR, MINR, SIGMA, ZHIT, ZRAND, WIN, MODEL, ZSHORT, LSHORT, GAIN, SUBCELL, FRONT,
+ OLDEST) = range(18)
+N_PARAMS = 18
 MODEL_FIELD = 0
 MODEL_BEAM = 1
 _FAR = 1e30  # 'no occupied cell in the window' (finite: these kernels use fastmath)
@@ -65,12 +66,15 @@ def _front_free(pool, table, p, i, j, ux, uy, rows, cols):
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def _cell_d2(pool, table, p, i, j, fx, fy, subcell):
-    """Squared distance (cells) from (fx, fy) to occupied cell (i, j), or _FAR when it is not."""
+def _cell_d2(pool, table, p, i, j, fx, fy, subcell, oldest):
+    """Squared distance (cells) from (fx, fy) to occupied cell (i, j), or _FAR when it is not (or,
+    with ``oldest`` > 0, when it was first hit at a stamp of ``oldest`` or later)."""
     t = table[p, i >> TILE_SHIFT, j >> TILE_SHIFT]
     li = i & TILE_MASK
     lj = j & TILE_MASK
     if pool[t, LOGODDS, li, lj] <= 0:
+        return _FAR
+    if oldest > 0 and pool[t, STAMP, li, lj] >= oldest:
         return _FAR
     if subcell:
         n = pool[t, HITS, li, lj]
@@ -85,7 +89,7 @@ def _cell_d2(pool, table, p, i, j, fx, fy, subcell):
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def _nearest_d2(pool, table, p, ci, cj, fx, fy, w, rows, cols, ux, uy, subcell, front):
+def _nearest_d2(pool, table, p, ci, cj, fx, fy, w, rows, cols, ux, uy, subcell, front, oldest=0.0):
     """Squared distance (cells) from the end point (fx, fy) to the nearest occupied cell (log-odds
     > 0) in the (2w+1)^2 window around cell (ci, cj), or _FAR when there is none.
 
@@ -109,7 +113,7 @@ def _nearest_d2(pool, table, p, ci, cj, fx, fy, w, rows, cols, ux, uy, subcell, 
             break
         if r == 0:
             if 0 <= ci < rows and 0 <= cj < cols:
-                d2 = _cell_d2(pool, table, p, ci, cj, fx, fy, subcell)
+                d2 = _cell_d2(pool, table, p, ci, cj, fx, fy, subcell, oldest)
                 if d2 < best and (not front or _front_free(pool, table, p, ci, cj, ux, uy, rows, cols)):
                     best = d2
             continue
@@ -119,7 +123,7 @@ def _nearest_d2(pool, table, p, ci, cj, fx, fy, w, rows, cols, ux, uy, subcell, 
             if i < 0 or i >= rows:
                 continue
             for j in range(j_lo, j_hi + 1):
-                d2 = _cell_d2(pool, table, p, i, j, fx, fy, subcell)
+                d2 = _cell_d2(pool, table, p, i, j, fx, fy, subcell, oldest)
                 if d2 < best and (not front or _front_free(pool, table, p, i, j, ux, uy, rows, cols)):
                     best = d2
         i_lo = max(ci - r + 1, 0)
@@ -128,7 +132,7 @@ def _nearest_d2(pool, table, p, ci, cj, fx, fy, w, rows, cols, ux, uy, subcell, 
             if j < 0 or j >= cols:
                 continue
             for i in range(i_lo, i_hi + 1):
-                d2 = _cell_d2(pool, table, p, i, j, fx, fy, subcell)
+                d2 = _cell_d2(pool, table, p, i, j, fx, fy, subcell, oldest)
                 if d2 < best and (not front or _front_free(pool, table, p, i, j, ux, uy, rows, cols)):
                     best = d2
     return best
@@ -147,6 +151,7 @@ def score_one(pool, table, p, x, y, th, ranges, ca, sa, bidx, mp, want_log=True)
     w = int(mp[WIN])
     subcell = mp[SUBCELL] != 0
     front = mp[FRONT] != 0
+    oldest = mp[OLDEST]
     inv2s2 = 0.5 / (sigma * sigma)
     c = np.cos(th)
     s = np.sin(th)
@@ -178,7 +183,7 @@ def score_one(pool, table, p, x, y, th, ranges, ca, sa, bidx, mp, want_log=True)
             fy = (y + r * bs - oy) / res
             ci = int(np.floor(fy))
             cj = int(np.floor(fx))
-            best = _nearest_d2(pool, table, p, ci, cj, fx, fy, w, rows, cols, bc, bs, subcell, front)
+            best = _nearest_d2(pool, table, p, ci, cj, fx, fy, w, rows, cols, bc, bs, subcell, front, oldest)
             if best < _FAR:
                 matched += 1
                 pr = z_hit * np.exp(-best * res * res * inv2s2) + z_rand
@@ -228,9 +233,81 @@ def _clamp_pose(x, y, lo, hi):
     return x, y
 
 
+@njit(cache=True)
+def _climb(pool, table, p, bx, by, bt, bl, bm, bv, ranges, ca, sa, use, mp, sxy, sth, max_iter, lo, hi,
+           ll_gain, prev_p, pose, rot1, trans, rot2, s_r1, s_t, s_r2):
+    """Up to ``max_iter`` hill-climbing moves of +-sxy in x, y or +-sth in theta from (bx, by, bt),
+    whose score is ``bl`` (``bm`` of ``bv`` beams matched), each to the best of the six neighbours
+    while it scores higher. The score is the sum of the beams' likelihoods, or with ``ll_gain`` > 0
+    ``ll_gain`` x log-likelihood + log p(pose | prev_p, odometry). Returns the pose and its score."""
+    use_prior = ll_gain > 0
+    back = -1  # the move undoing the last accepted one: it returns to a pose that scored less
+    for _it in range(max_iter):
+        improved = False
+        cx, cy, ct = bx, by, bt
+        took = -1
+        for mv in range(6):
+            if mv == back:
+                continue
+            x, y, t = cx, cy, ct
+            if mv == 0:
+                x += sxy
+            elif mv == 1:
+                x -= sxy
+            elif mv == 2:
+                y += sxy
+            elif mv == 3:
+                y -= sxy
+            elif mv == 4:
+                t = _wrap(t + sth)
+            else:
+                t = _wrap(t - sth)
+            xc, yc = _clamp_pose(x, y, lo, hi)
+            a_, l, m, v = score_one(pool, table, p, xc, yc, t, ranges, ca, sa, use, mp, use_prior)
+            if use_prior:
+                pose[0] = xc
+                pose[1] = yc
+                pose[2] = t
+                l = ll_gain * a_ + log_motion_density(prev_p, pose, rot1, trans, rot2, s_r1, s_t, s_r2)
+            if l > bl:
+                bl, bm, bv = l, m, v
+                bx, by, bt = xc, yc, t
+                improved = True
+                took = mv if (xc == x and yc == y) else -2  # a clamped move is not undone
+        if not improved:
+            break
+        back = took ^ 1 if took >= 0 else -1  # 0 <-> 1, 2 <-> 3, 4 <-> 5
+    return bx, by, bt, bl, bm, bv
+
+
+@njit(cache=True)
+def _levels(pool, table, p, bx, by, bt, ranges, ca, sa, bidx, coarse_bidx, level_mp, step_xy, step_th, levels,
+            max_iter, lo, hi, ll_gain, prev_p, pose, rot1, trans, rot2, s_r1, s_t, s_r2):
+    """The matcher's levels from (bx, by, bt): a climb per level, the steps halved after each."""
+    use_prior = ll_gain > 0
+    sxy = step_xy
+    sth = step_th
+    bl, bm, bv = -np.inf, 0, 0
+    for lvl in range(levels):
+        use = bidx if lvl == levels - 1 else coarse_bidx
+        mp = level_mp[lvl]
+        if lvl == 0 or lvl == levels - 1 or level_mp[lvl, WIN] != level_mp[lvl - 1, WIN]:
+            a_, bl, bm, bv = score_one(pool, table, p, bx, by, bt, ranges, ca, sa, use, mp, use_prior)
+            if use_prior:
+                pose[0] = bx
+                pose[1] = by
+                pose[2] = bt
+                bl = ll_gain * a_ + log_motion_density(prev_p, pose, rot1, trans, rot2, s_r1, s_t, s_r2)
+        bx, by, bt, bl, bm, bv = _climb(pool, table, p, bx, by, bt, bl, bm, bv, ranges, ca, sa, use, mp, sxy, sth,
+                                        max_iter, lo, hi, ll_gain, prev_p, pose, rot1, trans, rot2, s_r1, s_t, s_r2)
+        sxy *= 0.5
+        sth *= 0.5
+    return bx, by, bt, bl, bm, bv
+
+
 @njit(cache=True, parallel=True)
 def scan_match(pool, table, start, ranges, ca, sa, bidx, coarse_bidx, level_mp, step_xy, step_th, levels, max_iter,
-               lo, hi, prev, o0, o1, alphas, ll_gain):
+               lo, hi, prev, o0, o1, alphas, ll_gain, loop_mp, loop_iter, loop_min_frac, loop_ratio):
     """Hill-climbing scan matcher (as GMapping's): from each start pose (N, 3) try +-step in x, y
     and theta in particle p's own map, keep the best, halve the steps ``levels`` times. With
     ``ll_gain`` 0 the score is GMapping's: the sum of the beams' likelihoods. With ``ll_gain`` > 0 it
@@ -240,73 +317,50 @@ def scan_match(pool, table, start, ranges, ca, sa, bidx, coarse_bidx, level_mp, 
     ``level_mp[l]``, so the coarse levels can use a wider window and sigma (a wider basin) and the
     last one the measurement model itself.
 
+    With ``loop_mp``'s window > 0 (model parameters; window 0: off) the matcher also tries a loop
+    hypothesis: up to ``loop_iter`` moves at the first level's steps that fit the scan, in
+    ``loop_mp``'s wide window, to the cells its ``OLDEST`` stamp admits (the map of a place seen
+    long ago), then the levels from there. It is tried only when some coarse beam finds an old cell
+    at the start and at least ``loop_min_frac`` of them find one after the moves, and it replaces the
+    plain match only when, under the measurement model itself (the last level's parameters, old
+    cells only), it fits the old cells better, at least ``loop_min_frac`` of the beams find one, and
+    that is over ``loop_ratio`` times as many beams as the plain match explains by them: a particle that has come
+    back to a place it mapped before, further off than the narrow levels reach, snaps to it; one
+    that tracks the old map already keeps its match.
+
     Returns (matched poses (N, 3), score (N,), matched-beam fraction (N,))."""
     N = start.shape[0]
     out = np.empty_like(start)
     best_ll = np.empty(N)
     frac = np.empty(N)
-    use_prior = ll_gain > 0
-    if use_prior:
+    if ll_gain > 0:
         rot1, trans, rot2 = decompose(o0, o1)
         s_r1, s_t, s_r2 = motion_stds(rot1, trans, rot2, alphas)
     else:
         rot1, trans, rot2, s_r1, s_t, s_r2 = 0.0, 0.0, 0.0, 1.0, 1.0, 1.0
+    loop = loop_mp[WIN] > 0 and loop_iter > 0
+    fine_old = level_mp[levels - 1].copy()  # the measurement model, old cells only
+    fine_old[OLDEST] = loop_mp[OLDEST]
     for p in prange(N):
         pose = np.empty(3)
-        bx = start[p, 0]
-        by = start[p, 1]
-        bt = start[p, 2]
-        sxy = step_xy
-        sth = step_th
-        bl, bm, bv = -np.inf, 0, 0
-        for lvl in range(levels):
-            use = bidx if lvl == levels - 1 else coarse_bidx
-            mp = level_mp[lvl]
-            if lvl == 0 or lvl == levels - 1 or level_mp[lvl, WIN] != level_mp[lvl - 1, WIN]:
-                a_, bl, bm, bv = score_one(pool, table, p, bx, by, bt, ranges, ca, sa, use, mp, use_prior)
-                if use_prior:
-                    pose[0] = bx
-                    pose[1] = by
-                    pose[2] = bt
-                    bl = ll_gain * a_ + log_motion_density(prev[p], pose, rot1, trans, rot2, s_r1, s_t, s_r2)
-            back = -1  # the move undoing the last accepted one: it returns to a pose that scored less
-            for _it in range(max_iter):
-                improved = False
-                cx, cy, ct = bx, by, bt
-                took = -1
-                for mv in range(6):
-                    if mv == back:
-                        continue
-                    x, y, t = cx, cy, ct
-                    if mv == 0:
-                        x += sxy
-                    elif mv == 1:
-                        x -= sxy
-                    elif mv == 2:
-                        y += sxy
-                    elif mv == 3:
-                        y -= sxy
-                    elif mv == 4:
-                        t = _wrap(t + sth)
-                    else:
-                        t = _wrap(t - sth)
-                    xc, yc = _clamp_pose(x, y, lo, hi)
-                    a_, l, m, v = score_one(pool, table, p, xc, yc, t, ranges, ca, sa, use, mp, use_prior)
-                    if use_prior:
-                        pose[0] = xc
-                        pose[1] = yc
-                        pose[2] = t
-                        l = ll_gain * a_ + log_motion_density(prev[p], pose, rot1, trans, rot2, s_r1, s_t, s_r2)
-                    if l > bl:
-                        bl, bm, bv = l, m, v
-                        bx, by, bt = xc, yc, t
-                        improved = True
-                        took = mv if (xc == x and yc == y) else -2  # a clamped move is not undone
-                if not improved:
-                    break
-                back = took ^ 1 if took >= 0 else -1  # 0 <-> 1, 2 <-> 3, 4 <-> 5
-            sxy *= 0.5
-            sth *= 0.5
+        sx, sy, st = start[p, 0], start[p, 1], start[p, 2]
+        bx, by, bt, bl, bm, bv = _levels(pool, table, p, sx, sy, st, ranges, ca, sa, bidx, coarse_bidx, level_mp,
+                                         step_xy, step_th, levels, max_iter, lo, hi, ll_gain, prev[p], pose,
+                                         rot1, trans, rot2, s_r1, s_t, s_r2)
+        if loop:
+            _, l0, m0, v0 = score_one(pool, table, p, sx, sy, st, ranges, ca, sa, coarse_bidx, loop_mp, False)
+            if m0 > 0:
+                lx, ly, lt, _, m1, v1 = _climb(pool, table, p, sx, sy, st, l0, m0, v0, ranges, ca, sa, coarse_bidx,
+                                               loop_mp, step_xy, step_th, loop_iter, lo, hi, 0.0, prev[p], pose,
+                                               rot1, trans, rot2, s_r1, s_t, s_r2)
+                if v1 > 0 and m1 >= loop_min_frac * v1:
+                    cx, cy, ct, cl, cm, cv = _levels(pool, table, p, lx, ly, lt, ranges, ca, sa, bidx, coarse_bidx,
+                                                     level_mp, step_xy, step_th, levels, max_iter, lo, hi, ll_gain,
+                                                     prev[p], pose, rot1, trans, rot2, s_r1, s_t, s_r2)
+                    _, old_b, mb, _ = score_one(pool, table, p, bx, by, bt, ranges, ca, sa, bidx, fine_old, False)
+                    _, old_c, mc, vc = score_one(pool, table, p, cx, cy, ct, ranges, ca, sa, bidx, fine_old, False)
+                    if old_c > old_b and mc >= loop_min_frac * vc and loop_ratio * mb < mc:
+                        bx, by, bt, bl, bm, bv = cx, cy, ct, cl, cm, cv
         out[p, 0] = bx
         out[p, 1] = by
         out[p, 2] = bt

@@ -1,10 +1,12 @@
 """Copy-on-write tiled log-odds grids, one per particle, sharing unchanged tiles.
 
-Layout: ``pool`` (P, 4, T, T) float32 holds tile contents, four channels per cell: the log-odds
+Layout: ``pool`` (P, 5, T, T) float32 holds tile contents, five channels per cell: the log-odds
 (``LOGODDS``), the sums of the beam end points' positions inside the cell (``SUM_X``, ``SUM_Y``,
 in cell units from the cell's lower-left corner) and the number of end points (``HITS``), so that
 the measurement model can use the mean end point of a cell rather than its centre (as GMapping's
-cells do); ``table`` (N, TY, TX) int32 maps each
+cells do), and the stamp of the scan whose end point hit the cell first (``STAMP``: the robot's
+odometry travel then, in metres), so that a matcher can tell the map of a place the particle has
+come back to from the map it has just made; ``table`` (N, TY, TX) int32 maps each
 particle's tile slot to a pool tile; ``refcnt`` (P,) counts table references. Tile 0 is the shared
 "unknown" tile (all zeros) and is never written. A particle may write a tile only when it is its
 sole owner (refcnt == 1); otherwise the tile is copied first. Writing happens in three phases so
@@ -26,8 +28,8 @@ from .raycast import dda_init
 TILE_SHIFT = 4
 TILE = 1 << TILE_SHIFT
 TILE_MASK = TILE - 1
-LOGODDS, SUM_X, SUM_Y, HITS = 0, 1, 2, 3
-CHANNELS = 4
+LOGODDS, SUM_X, SUM_Y, HITS, STAMP = 0, 1, 2, 3, 4
+CHANNELS = 5
 
 
 @njit(cache=True, inline="always")
@@ -141,8 +143,9 @@ def assign_cow(pool, table, refcnt, need, free_stack, nfree, total):
 
 @njit(cache=True, parallel=True)
 def integrate_scans(pool, table, refcnt, poses, ranges, ca, sa, ox, oy, res, rows, cols, max_range,
-                    usable_range, min_range, l_free, l_occ, l_min, l_max):
-    """Add one scan to each particle's grid at its pose: free cells along beams, the hit cell.
+                    usable_range, min_range, l_free, l_occ, l_min, l_max, stamp=0.0):
+    """Add one scan to each particle's grid at its pose: free cells along beams, the hit cell; a
+    cell hit for the first time gets ``stamp``.
 
     One Amanatides & Woo traversal per beam (every cell the segment crosses), walked in runs: inside a
     tile the cell index is tile-local and the tile is looked up once per run, so the inner loop
@@ -188,6 +191,8 @@ def integrate_scans(pool, table, refcnt, poses, ranges, ca, sa, ox, oy, res, row
                         if last and hit:  # the end point's position inside its cell
                             pool[t, SUM_X, li, lj] += min(max(px + dist * ca_ - j, 0.0), 1.0)
                             pool[t, SUM_Y, li, lj] += min(max(py + dist * sa_ - i, 0.0), 1.0)
+                            if pool[t, HITS, li, lj] == 0:
+                                pool[t, STAMP, li, lj] = stamp
                             pool[t, HITS, li, lj] += 1.0
                     if last:
                         ended = True

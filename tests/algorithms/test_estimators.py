@@ -471,3 +471,39 @@ def test_the_likelihood_and_the_wall_test_follow_the_data_kind():
     assert est.mp[sc.SIGMA] == 0.08 and est.free_prob == 0.3
     with pytest.raises(ValueError, match="free_prob"):
         ESTIMATORS.create("fastslam", free_prob=0.6)
+
+
+def test_the_loop_level_is_on_for_recorded_data_once_the_robot_has_travelled_its_age():
+    """On recorded data the matcher tries the loop hypothesis (16 cells, old cells: first hit over
+    2 usable ranges of travel ago) once the robot has travelled that far; a simulation never does
+    unless asked. Every cell a scan hits first carries the travel at that scan."""
+    import dataclasses
+
+    from algorithms.kernels import scoring as sc
+    from algorithms.kernels.tilemap import HITS, STAMP
+
+    ds = dataset_for("scene_1", seed=0, sensor="lidar-2d")
+    real = dataclasses.replace(ds.setup(), recorded=True)
+    sim = ESTIMATORS.create("fastslam", particles=2)
+    sim.reset(ds.setup(), np.random.default_rng(0))
+    assert sim.loop_window == 0
+    est = ESTIMATORS.create("fastslam", particles=2)
+    est.reset(real, np.random.default_rng(0))
+    assert est.loop_window == 16 and est.loop_age == pytest.approx(2 * est.usable_range)
+    est = ESTIMATORS.create("fastslam", particles=4, loop_age=1.0, linear_update=0.1)
+    est.reset(real, np.random.default_rng(0))
+    seen_on = seen_off = False
+    for k, frame in enumerate(ds.frames()):
+        est.step(frame)
+        if k and est.diagnostics["updated"]:
+            on = est.loop_mp[sc.WIN] == 16
+            assert on == (est.travel > 1.0)
+            seen_on |= on
+            seen_off |= not on
+        if est.travel > 2.0:
+            break
+    assert seen_on and seen_off
+    stamps = est.maps.dense(est.best, STAMP)[est.maps.dense(est.best, HITS) > 0]
+    assert stamps.min() == 0.0 and 0.5 < stamps.max() <= est.travel
+    with pytest.raises(ValueError, match="loop_window"):
+        ESTIMATORS.create("fastslam", loop_window=sc.MAX_WINDOW + 1)

@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from algorithms.kernels import scoring as sc
-from algorithms.kernels.tilemap import HITS, LOGODDS, SUM_X, SUM_Y, TILE
+from algorithms.kernels.tilemap import HITS, LOGODDS, STAMP, SUM_X, SUM_Y, TILE
 from algorithms.tilemaps import TiledMaps
 from algorithms.types import MapSpec
 
@@ -230,9 +230,79 @@ def test_the_matcher_seeks_the_likelihood_mode_or_with_a_prior_the_proposal_mode
     for gain in (0.0, 0.5):
         m, _, frac = sc.scan_match(maps.pool, maps.table, start, ranges, np.cos(angles), np.sin(angles), bidx, bidx,
                                    level_mp, 0.1, 0.05, 4, 5, np.array([0.0, 0.0, -math.pi]),
-                                   np.array([5.1, 4.4, math.pi]), prev, o0, o1, alphas, gain)
+                                   np.array([5.1, 4.4, math.pi]), prev, o0, o1, alphas, gain,
+                                   np.zeros(sc.N_PARAMS), 0, 0.5, 4.0)
         assert frac[0] == 1.0
         assert abs(m[0, 1] - y_true) < 0.01  # the walls fix y
         out[gain] = m[0]
     assert abs(out[0.0][0] - 2.05) < 1e-9  # x: the likelihood's mode where the climb began
     assert abs(out[0.5][0] - 2.35) < 0.02  # x: the motion prior's
+
+
+def _room_ranges(pose, angles, box=(0.3, 0.5, 3.8, 4.0)):
+    """Ranges from ``pose`` inside an empty rectangular room ``box`` (x0, y0, x1, y1)."""
+    x, y, th = pose
+    c, s = np.cos(th + angles), np.sin(th + angles)
+    with np.errstate(divide="ignore"):
+        tx = np.where(c > 0, (box[2] - x) / c, (box[0] - x) / c)
+        ty = np.where(s > 0, (box[3] - y) / s, (box[1] - y) / s)
+    return np.minimum(np.abs(tx), np.abs(ty))
+
+
+def test_a_cell_keeps_the_stamp_of_the_scan_that_hit_it_first():
+    spec = MapSpec(RES, (0.0, 0.0), SHAPE)
+    maps = TiledMaps(spec, 1, -0.4, 2.2)
+    angles = np.linspace(-math.pi, math.pi, 90, endpoint=False)
+    ca, sa = np.cos(angles), np.sin(angles)
+    first, second = np.array([2.5, 2.2, 0.0]), np.array([2.5, 2.2, 0.3])
+    maps.integrate(first[None], _room_ranges(first, angles), ca, sa, 10.0, 10.0, stamp=3.0)
+    hit1 = maps.dense(0, HITS) > 0
+    maps.integrate(second[None], _room_ranges(second, angles), ca, sa, 10.0, 10.0, stamp=7.5)
+    hit2 = maps.dense(0, HITS) > 0
+    stamp = maps.dense(0, STAMP)
+    assert hit1.sum() > 50 and (hit2 & ~hit1).sum() > 10
+    assert (stamp[hit1] == 3.0).all()
+    assert (stamp[hit2 & ~hit1] == 7.5).all()
+
+
+def test_the_loop_hypothesis_snaps_a_drifted_particle_back_to_its_old_map():
+    """A room mapped long ago (stamp 0) and, since, its right wall mapped again 0.75 m further right
+    (stamp 100: the particle came back drifted and saw that wall first). From the drifted start the
+    plain match fits the new right wall and stays off by the drift (the old left wall is beyond its
+    window). The loop hypothesis (old cells only, in a 12-cell window) fits the whole old room; the
+    plain match still explains the old top and bottom walls' beams by old cells, so it is taken
+    when it explains more than loop_ratio times as many: at 1.5, not at 4. A particle that tracks
+    the old map already keeps its plain match."""
+    spec = MapSpec(RES, (0.0, 0.0), SHAPE)
+    maps = TiledMaps(spec, 1, -0.4, 2.2)
+    angles = np.linspace(-math.pi, math.pi, 180, endpoint=False)
+    ca, sa = np.cos(angles), np.sin(angles)
+    true = np.array([2.0, 2.2, 0.0])
+    drift = np.array([0.75, 0.0, 0.0])
+    ranges = _room_ranges(true, angles)
+    maps.integrate(true[None], ranges, ca, sa, 10.0, 10.0, stamp=0.0)
+    right = np.abs(angles) < 0.6  # the beams that see the right wall
+    maps.integrate((true + drift)[None], ranges[right], ca[right], sa[right], 10.0, 10.0, stamp=100.0)
+    level_mp = np.tile(model_params(1, sigma=0.1, max_range=9.0), (4, 1))
+    level_mp[:3, sc.WIN] = (4, 2, 1)
+    level_mp[:3, sc.SIGMA] = (0.4, 0.2, 0.1)
+    loop_mp = model_params(12, sigma=0.8, max_range=9.0)
+    loop_mp[sc.OLDEST] = 50.0
+    bidx = np.arange(180, dtype=np.int64)
+    lo, hi = np.array([0.0, 0.0, -math.pi]), np.array([5.1, 4.4, math.pi])
+
+    def match(start, loop, ratio):
+        mp = loop_mp.copy()
+        mp[sc.WIN] = 12 if loop else 0
+        m, _, _ = sc.scan_match(maps.pool, maps.table, start[None], ranges, ca, sa, bidx, bidx[::3], level_mp,
+                                0.1, 0.05, 4, 5, lo, hi, np.zeros((1, 3)), np.zeros(3), np.zeros(3), np.zeros(4),
+                                0.0, mp, 10, 0.5, ratio)
+        return m[0]
+
+    drifted = true + drift + [0.0, 0.03, 0.01]
+    assert abs(match(drifted, False, 1.5)[0] - true[0]) > 0.3
+    snapped = match(drifted, True, 1.5)
+    assert np.hypot(*(snapped[:2] - true[:2])) < 0.05 and abs(snapped[2]) < 0.02
+    assert abs(match(drifted, True, 4.0)[0] - true[0]) > 0.3
+    tracking = true + [0.03, -0.02, 0.01]
+    np.testing.assert_array_equal(match(tracking, True, 1.5), match(tracking, False, 1.5))
