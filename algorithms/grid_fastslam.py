@@ -55,12 +55,12 @@ REAL_SIGMA = 0.15
 # (a corridor seen end-on, a door, a person) turned free sooner
 REAL_FREE_PROB = 0.44
 SIM_FREE_PROB = 0.35
-# the loop level on recorded data: a particle that comes back to a place it mapped long ago is off
-# by the drift of the whole loop, beyond the reach of the narrow levels (they start at 4 cells).
-# Before them, the scan is fitted within a 16-cell window (0.8 m) to the cells first hit more than
-# LOOP_AGE_RANGES usable ranges of travel ago (a place the scan cannot have seen from the path just
-# driven), and the move is kept when over half the beams end near such a cell
-REAL_LOOP_WINDOW = 16
+# the loop hypothesis (off unless loop_window > 0): a particle that comes back to a place it mapped
+# long ago is off by the drift of the whole loop, beyond the reach of the narrow levels. Besides
+# the plain match, the scan is fitted within loop_window cells to the cells first hit more than
+# LOOP_AGE_RANGES usable ranges of travel ago (a place the scan cannot have seen from the path
+# just driven). On ACES it closed the first loop in more seeds but lost others: seeds 0-23 gave
+# 0.077 m against 0.076 m without it, so it is an option, not a default (README)
 LOOP_AGE_RANGES = 2.0
 # a precise sensor (range sigma under a cell): the particle keeps its matched pose and each
 # update's importance weight is tempered, since its beams' errors are far from independent
@@ -108,7 +108,7 @@ class GridFastSLAM(Estimator):
         match_prior: float = -1.0  # >0: the matcher maximises match_prior x log-likelihood + log motion prior (the proposal's mode); 0: GMapping's sum of beam likelihoods (the likelihood's mode); -1: 0.5 for a sensor noisier than a cell, else 0
         match_coarse_skip: int = 3  # coarse matching levels score every k-th likelihood beam
         match_window: int = -1  # likelihood window (cells) of the first matching level, halved per level; 0: the model's; -1: 4 on recorded data, 0 in simulation
-        loop_window: int = -1  # window (cells) of the loop level, fitted to the map first hit loop_age m of travel ago; 0: off; -1: 16 on recorded data, 0 in simulation
+        loop_window: int = 0  # window (cells) of the loop hypothesis, fitted to the cells first hit over loop_age m of travel ago; 0: off (16: 0.8 m at 0.05 m cells)
         loop_age: float = -1.0  # m of odometry travel after which a mapped cell counts as old; -1: 2 x the usable range
         loop_iterations: int = 10  # hill-climbing moves of the loop level (at the first level's steps)
         loop_min_fraction: float = 0.5  # keep the loop level's move when at least this fraction of beams ends near an old cell
@@ -218,8 +218,8 @@ class GridFastSLAM(Estimator):
             wl = max(window, min(sc.MAX_WINDOW, int(match_window) >> lvl))
             self.level_mp[lvl, sc.WIN] = wl
             self.level_mp[lvl, sc.SIGMA] = sigma * wl / window
-        # the loop level: the first level's model, widened to loop_window cells, counting old cells only
-        loop_window = c.loop_window if c.loop_window >= 0 else (REAL_LOOP_WINDOW if rec else 0)
+        # the loop hypothesis: the first level's model, widened to loop_window cells, counting old cells only
+        loop_window = max(0, c.loop_window)
         self.loop_age = float(c.loop_age) if c.loop_age > 0 else LOOP_AGE_RANGES * self.usable_range
         self.loop_mp = mp.copy()
         self.loop_mp[sc.WIN] = 0.0

@@ -473,10 +473,10 @@ def test_the_likelihood_and_the_wall_test_follow_the_data_kind():
         ESTIMATORS.create("fastslam", free_prob=0.6)
 
 
-def test_the_loop_level_is_on_for_recorded_data_once_the_robot_has_travelled_its_age():
-    """On recorded data the matcher tries the loop hypothesis (16 cells, old cells: first hit over
-    2 usable ranges of travel ago) once the robot has travelled that far; a simulation never does
-    unless asked. Every cell a scan hits first carries the travel at that scan."""
+def test_the_loop_hypothesis_is_tried_once_the_robot_has_travelled_its_age():
+    """Off by default; with loop_window > 0 the matcher tries the loop hypothesis (old cells: first
+    hit over loop_age m of travel ago, by default 2 usable ranges) once the robot has travelled
+    that far. Every cell a scan hits first carries the travel at that scan."""
     import dataclasses
 
     from algorithms.kernels import scoring as sc
@@ -484,13 +484,14 @@ def test_the_loop_level_is_on_for_recorded_data_once_the_robot_has_travelled_its
 
     ds = dataset_for("scene_1", seed=0, sensor="lidar-2d")
     real = dataclasses.replace(ds.setup(), recorded=True)
-    sim = ESTIMATORS.create("fastslam", particles=2)
-    sim.reset(ds.setup(), np.random.default_rng(0))
-    assert sim.loop_window == 0
-    est = ESTIMATORS.create("fastslam", particles=2)
+    for s in (ds.setup(), real):
+        est = ESTIMATORS.create("fastslam", particles=2)
+        est.reset(s, np.random.default_rng(0))
+        assert est.loop_window == 0
+    est = ESTIMATORS.create("fastslam", particles=2, loop_window=16)
     est.reset(real, np.random.default_rng(0))
     assert est.loop_window == 16 and est.loop_age == pytest.approx(2 * est.usable_range)
-    est = ESTIMATORS.create("fastslam", particles=4, loop_age=1.0, linear_update=0.1)
+    est = ESTIMATORS.create("fastslam", particles=4, loop_window=16, loop_age=1.0, linear_update=0.1)
     est.reset(real, np.random.default_rng(0))
     seen_on = seen_off = False
     for k, frame in enumerate(ds.frames()):
