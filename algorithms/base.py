@@ -28,6 +28,7 @@ DIAGNOSTICS = {
     "resampled": "bool: the particles were resampled",
     "spread": "weighted RMS distance (m) of the particles from their mean",
     "match_ok": "fraction of particles whose scan match succeeded",
+    "loop_closed": "bool: a loop search moved the particles onto the map of a place seen long ago",
     "fit_before_mean": "a pose optimiser's mean fitness before its move",
     "fit_after_mean": "... and after it (their difference is the run's fit_gain_mean)",
     "fit_before_best": "the best fitness before the move",

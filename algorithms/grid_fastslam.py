@@ -62,6 +62,11 @@ SIM_FREE_PROB = 0.35
 # just driven). On ACES it closed the first loop in more seeds but lost others: seeds 0-23 gave
 # 0.077 m against 0.076 m without it, so it is an option, not a default (README)
 LOOP_AGE_RANGES = 2.0
+# the correlative loop search on recorded data: when the best particle's match explains under half
+# its beams by old cells, shift the scan up to 2 m and turn it up to 10 degrees over those cells
+# (Olson's correlative matching, on a hit mask) and snap every particle to a pose that explains
+# nine tenths of them, if no pose elsewhere comes close (README: measured on ACES and Intel)
+REAL_LOOP_REACH = 2.0
 # a precise sensor (range sigma under a cell): the particle keeps its matched pose and each
 # update's importance weight is tempered, since its beams' errors are far from independent
 PRECISE_WEIGHT_GAIN = 0.3
@@ -113,6 +118,12 @@ class GridFastSLAM(Estimator):
         loop_iterations: int = 10  # hill-climbing moves of the loop level (at the first level's steps)
         loop_min_fraction: float = 0.5  # keep the loop level's move when at least this fraction of beams ends near an old cell
         loop_ratio: float = 4.0  # ... and the loop hypothesis explains over this many times the beams by old cells that the plain match does
+        loop_reach: float = -1.0  # m: the correlative loop search shifts the scan this far in x and y over the old cells; 0: off; -1: 2 on recorded data, 0 in simulation
+        loop_turn: float = 10.0  # deg: ... and turns it this far
+        loop_hit: float = 0.1  # m: an end point within this of an old occupied cell is explained by the old map
+        loop_accept: float = 0.9  # the search's pose must explain this fraction of the beams by old cells ...
+        loop_gain: float = 0.4  # ... this much more than the plain match (the search runs only when the plain match explains under accept - gain) ...
+        loop_unique: float = 0.15  # ... and beat the best pose elsewhere (over 4 hits away) by this fraction of the beams
         proposal_samples: int = 20
         proposal_draw: str = "auto"  # "gaussian": draw the new pose from the fitted Gaussian; "mode": keep the matched pose (GMapping); "auto": mode for a sensor precise to under a cell
         proposal_sigma: tuple = (0.0, 0.0, 0.01)  # x, y (m; 0: half a cell), theta (rad)
@@ -142,6 +153,10 @@ class GridFastSLAM(Estimator):
                 raise ValueError(f"match_prior must be >= 0 or -1 (auto), got {self.match_prior}")
             if not 0 <= self.loop_min_fraction <= 1:
                 raise ValueError(f"loop_min_fraction must be in [0, 1], got {self.loop_min_fraction}")
+            if (self.loop_reach < 0 and self.loop_reach != -1) or self.loop_turn < 0 or self.loop_hit <= 0:
+                raise ValueError("need loop_reach >= 0 (or -1: from the data kind), loop_turn >= 0 and loop_hit > 0")
+            if not 0 < self.loop_accept <= 1 or not 0 <= self.loop_gain < self.loop_accept:
+                raise ValueError("need 0 < loop_accept <= 1 and 0 <= loop_gain < loop_accept")
             if self.loop_window > sc.MAX_WINDOW:
                 raise ValueError(f"loop_window must be at most {sc.MAX_WINDOW} cells, got {self.loop_window}")
             if not 0.5 < self.occupy_prob < 1 or not (0 < self.free_prob < 0.5 or self.free_prob == -1):
@@ -226,6 +241,9 @@ class GridFastSLAM(Estimator):
         self.loop_window = int(loop_window)
         if self.loop_window > 0:
             self.loop_mp[sc.SIGMA] = sigma * max(self.loop_window, window) / window
+        self.loop_reach = float(c.loop_reach) if c.loop_reach >= 0 else (REAL_LOOP_REACH if rec else 0.0)
+        self.loop_off = self.loop_mp.copy()
+        self.loop_off[sc.WIN] = 0.0
         self.travel = 0.0  # odometry path length so far (m): the stamp of the cells a scan hits first
         ps = np.array(c.proposal_sigma, float)
         if len(ps) != 3:
@@ -276,6 +294,76 @@ class GridFastSLAM(Estimator):
         self.hist_parent.append(parent)
         self.hist_odom.append(self.last_odom.copy())
         self.hist_updated.append(updated)
+
+    def _loop_search(self, matched, ranges, oldest, prev, o0, o1):
+        """The correlative loop search (``kernels.loopsearch``) for the best particle: when its plain
+        match explains few beams by old cells, search shifts up to ``loop_reach`` and turns up to
+        ``loop_turn`` of the scan over the old cells. When one pose explains ``loop_accept`` of the
+        beams, ``loop_gain`` more than the plain match, and no pose elsewhere comes within
+        ``loop_unique`` of it, move every particle's match by the same rigid correction (the
+        particles share the old map and sit close together) and match each again, to its old cells
+        only (the map it made since is the drifted one): returns (matched poses, matched-beam
+        fractions), or None."""
+        from scipy import ndimage
+
+        from .kernels import loopsearch as ls
+
+        c = self.config
+        mp = self.mp
+        res = mp[sc.RES]
+        rows, cols = int(mp[sc.ROWS]), int(mp[sc.COLS])
+        ox, oy = mp[sc.OX], mp[sc.OY]
+        b = self.best
+        x, y, th = matched[b]
+        hit = c.loop_hit / res
+        pool, table = self.maps.pool, self.maps.table
+        n0, v = ls.old_fraction(pool, table, b, x, y, th, ranges, self.ca, self.sa, self.bidx, ox, oy, res, rows, cols,
+                                mp[sc.MAXR], mp[sc.MINR], hit, oldest)
+        if v == 0 or n0 >= (c.loop_accept - c.loop_gain) * v:
+            return None
+        reach = int(math.ceil(self.loop_reach / res))
+        half = int(math.ceil(self.usable_range / res)) + reach + 2
+        pi, pj = int(math.floor((y - oy) / res)), int(math.floor((x - ox) / res))
+        i0, j0 = pi - half, pj - half
+        old = ls.old_mask(pool, table, b, i0, j0, 2 * half + 1, 2 * half + 1, rows, cols, oldest)
+        if not old.any():
+            return None
+        k = int(math.ceil(hit))
+        di, dj = np.mgrid[-k:k + 1, -k:k + 1]
+        near = ndimage.binary_dilation(old, structure=di * di + dj * dj <= hit * hit).astype(np.uint8)
+        step = c.loop_hit / self.usable_range  # a turn that moves the farthest end point by one hit radius
+        turns = int(math.ceil(math.radians(c.loop_turn) / step))
+        counts = ls.correlate(near, i0, j0, ox, oy, res, x, y, th, ranges, self.ca, self.sa, self.bidx,
+                              mp[sc.MAXR], mp[sc.MINR], reach, step, turns)
+        top = counts.max()
+        # the hit mask makes the peak a plateau a hit radius wide: take its pose nearest its centroid
+        plateau = np.argwhere(counts == top)
+        a, ti, tj = plateau[np.argmin(((plateau - plateau.mean(axis=0)) ** 2).sum(axis=1))]
+        best2d = counts.max(axis=0)
+        ii, jj = np.mgrid[0:2 * reach + 1, 0:2 * reach + 1]
+        elsewhere = (ii - ti) ** 2 + (jj - tj) ** 2 > (4 * hit) ** 2
+        second = int(best2d[elsewhere].max()) if elsewhere.any() else 0
+        if top - second < c.loop_unique * v:
+            return None
+        if top < c.loop_accept * v or top - n0 < c.loop_gain * v:
+            return None
+        dth = (a - turns) * step
+        dx, dy = (tj - reach) * res, (ti - reach) * res
+        cs, sn = math.cos(dth), math.sin(dth)
+        rel = matched[:, :2] - matched[b, :2]
+        out = matched.copy()
+        out[:, 0] = x + dx + cs * rel[:, 0] - sn * rel[:, 1]
+        out[:, 1] = y + dy + sn * rel[:, 0] + cs * rel[:, 1]
+        out[:, 2] = (matched[:, 2] + dth + math.pi) % (2 * math.pi) - math.pi
+        out[:, 0] = np.clip(out[:, 0], self.lo[0], self.hi[0])
+        out[:, 1] = np.clip(out[:, 1], self.lo[1], self.hi[1])
+        level_old = self.level_mp.copy()
+        level_old[:, sc.OLDEST] = oldest
+        m, _, frac = sc.scan_match(pool, table, np.ascontiguousarray(out), ranges, self.ca, self.sa, self.bidx,
+                                   self.coarse_bidx, level_old, c.match_step_xy, c.match_step_theta, c.match_levels,
+                                   c.match_iterations, self.lo, self.hi, prev, o0, o1, self.alphas, self.match_prior,
+                                   self.loop_off, 0, 1.0, 1.0)
+        return m, frac
 
     # ------------------------------------------------------------------ step
     def step(self, frame: Frame) -> np.ndarray:
@@ -333,6 +421,11 @@ class GridFastSLAM(Estimator):
                                              c.match_step_xy, c.match_step_theta, c.match_levels, c.match_iterations,
                                              self.lo, self.hi, prev, o0, o1, self.alphas, self.match_prior,
                                              self.loop_mp, c.loop_iterations, c.loop_min_fraction, c.loop_ratio)
+            if self.loop_reach > 0 and oldest > 0:
+                closed = self._loop_search(matched, ranges, oldest, prev, o0, o1)
+                if closed is not None:
+                    matched, frac = closed
+                    diag["loop_closed"] = True
             ok = frac >= c.match_min_fraction
         else:
             matched, ok = moved, np.zeros(N, dtype=np.bool_)

@@ -5,6 +5,7 @@ Modules:
 - ``tilemap``: copy-on-write tiled occupancy grids shared between particles.
 - ``scoring``: measurement likelihoods of batches of poses against particles' own maps,
   hill-climbing scan matching and the FastSLAM 2.0 Gaussian proposal.
+- ``loopsearch``: the correlative loop search over a particle's old cells.
 - ``motion``: the odometry motion model (sampling and density).
 - ``resample``: low-variance resampling.
 - ``landmarks``: per-particle landmark EKF updates (FastSLAM 1.0).

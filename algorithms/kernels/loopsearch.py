@@ -1,0 +1,119 @@
+"""Correlative loop search: fit a scan to the *old* cells of a particle's map over a wide window.
+
+A particle that comes back to a place it mapped long ago is off by the drift of the whole loop,
+often by more than the hill-climbing matcher reaches (it follows the likelihood's gradient a
+few tenths of a metre). These kernels search a whole window of translations and turns
+exhaustively (the correlative matcher of Olson 2009, on a hit mask): every pose of the window is
+scored by how many beam end points fall within ``hit`` of a cell first hit long ago (its
+``STAMP`` below ``oldest``: a place the robot mapped before the path just driven).
+
+- ``old_mask``: the old occupied cells (log-odds > 0, stamp < oldest) of one particle in a crop.
+- ``old_fraction``: how many of a pose's beams end in a cell within ``hit`` cells of an old
+  occupied cell, read from the tiles (no crop needed): the search's count for the unshifted scan.
+- ``correlate``: hit counts of every (turn, row shift, column shift) of a scan over a near-mask.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from .tilemap import LOGODDS, STAMP, TILE_MASK, TILE_SHIFT
+
+
+@njit(cache=True, parallel=True)
+def old_mask(pool, table, p, i0, j0, h, w, rows, cols, oldest):
+    """uint8 (h, w): 1 where cell (i0 + a, j0 + b) of particle p is occupied and was first hit at a
+    stamp below ``oldest``; cells outside the map are 0."""
+    out = np.zeros((h, w), dtype=np.uint8)
+    for a in prange(h):
+        i = i0 + a
+        if i < 0 or i >= rows:
+            continue
+        for b in range(w):
+            j = j0 + b
+            if j < 0 or j >= cols:
+                continue
+            t = table[p, i >> TILE_SHIFT, j >> TILE_SHIFT]
+            li = i & TILE_MASK
+            lj = j & TILE_MASK
+            if pool[t, LOGODDS, li, lj] > 0 and pool[t, STAMP, li, lj] < oldest:
+                out[a, b] = 1
+    return out
+
+
+@njit(cache=True)
+def old_fraction(pool, table, p, x, y, th, ranges, ca, sa, bidx, ox, oy, res, rows, cols, max_range, min_range,
+                 hit, oldest):
+    """(beams whose end point's cell lies within ``hit`` cells, centre to centre, of an old occupied
+    cell, valid beams) of the pose (x, y, th) in particle p's map: what ``correlate`` counts for
+    the unshifted scan on the old cells dilated by ``hit``. Beams at or beyond ``max_range`` or
+    below ``min_range`` are not valid."""
+    c = np.cos(th)
+    s = np.sin(th)
+    h2 = hit * hit
+    r_cells = int(np.floor(hit))
+    n = 0
+    v = 0
+    for kk in range(bidx.shape[0]):
+        k = bidx[kk]
+        r = ranges[k]
+        if r >= max_range or r < min_range or r != r:
+            continue
+        v += 1
+        cj = int(np.floor((x + r * (c * ca[k] - s * sa[k]) - ox) / res))
+        ci = int(np.floor((y + r * (s * ca[k] + c * sa[k]) - oy) / res))
+        found = False
+        for di in range(-r_cells, r_cells + 1):
+            i = ci + di
+            if found:
+                break
+            if i < 0 or i >= rows:
+                continue
+            for dj in range(-r_cells, r_cells + 1):
+                j = cj + dj
+                if j < 0 or j >= cols or di * di + dj * dj > h2:
+                    continue
+                t = table[p, i >> TILE_SHIFT, j >> TILE_SHIFT]
+                li = i & TILE_MASK
+                lj = j & TILE_MASK
+                if pool[t, LOGODDS, li, lj] > 0 and pool[t, STAMP, li, lj] < oldest:
+                    found = True
+                    break
+        if found:
+            n += 1
+    return n, v
+
+
+@njit(cache=True, parallel=True)
+def correlate(near, i0, j0, ox, oy, res, x, y, th, ranges, ca, sa, bidx, max_range, min_range, reach, turn_step,
+              turns):
+    """Hit counts (2 turns + 1, 2 reach + 1, 2 reach + 1) int32 of the scan from (x, y, th) turned by
+    (a - turns) x ``turn_step`` rad about (x, y) and shifted by (di - reach, dj - reach) cells (rows
+    in y, columns in x): how many end points fall on a set cell of ``near``, the crop of the map
+    (origin (ox, oy)) whose cell (0, 0) is the map's cell (i0, j0). End points whose shifted
+    window leaves the crop count only where it is inside."""
+    H, W = near.shape
+    nt = 2 * turns + 1
+    S = 2 * reach + 1
+    counts = np.zeros((nt, S, S), dtype=np.int32)
+    for a in prange(nt):
+        t = th + (a - turns) * turn_step
+        c = np.cos(t)
+        s = np.sin(t)
+        for kk in range(bidx.shape[0]):
+            k = bidx[kk]
+            r = ranges[k]
+            if r >= max_range or r < min_range or r != r:
+                continue
+            cj = int(np.floor((x + r * (c * ca[k] - s * sa[k]) - ox) / res)) - j0
+            ci = int(np.floor((y + r * (s * ca[k] + c * sa[k]) - oy) / res)) - i0
+            for di in range(S):
+                ii = ci + di - reach
+                if ii < 0 or ii >= H:
+                    continue
+                row = near[ii]
+                for dj in range(S):
+                    jj = cj + dj - reach
+                    if 0 <= jj < W and row[jj]:
+                        counts[a, di, dj] += 1
+    return counts

@@ -1,0 +1,206 @@
+"""The correlative loop search: its kernels against their definitions, and the estimator's use of it
+(a particle drifted beyond the hill-climbing matcher's reach snaps back to the old map; a tracking
+particle and an ambiguous corridor do not)."""
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy import ndimage
+
+from algorithms import ESTIMATORS
+from algorithms.kernels import loopsearch as ls
+from algorithms.kernels.tilemap import LOGODDS, STAMP
+from algorithms.tilemaps import TiledMaps
+from algorithms.types import LidarSpec, MapSpec, Setup
+
+RES = 0.05
+
+
+def _random_maps(rng, shape=(70, 83)):
+    """One particle's map with random occupied cells and stamps, written through ``integrate``'s
+    storage (a dense write per channel, every tile owned by the particle)."""
+    spec = MapSpec(RES, (0.0, 0.0), shape)
+    maps = TiledMaps(spec, 1, -0.4, 2.2)
+    # write every cell once so that each tile is the particle's own, then set the channels
+    ys, xs = np.mgrid[0:shape[0], 0:shape[1]]
+    for i in range(shape[0]):
+        pose = np.array([[0.5 * RES, (i + 0.5) * RES, 0.0]])
+        maps.integrate(pose, np.array([(shape[1] - 1) * RES]), np.ones(1), np.zeros(1), 100.0, 100.0)
+    occ = rng.random(shape) < 0.08
+    stamp = rng.uniform(0.0, 10.0, shape).astype(np.float32)
+    for ti in range(maps.ty):
+        for tj in range(maps.tx):
+            slot = maps.table[0, ti, tj]
+            sl = (slice(ti * 16, (ti + 1) * 16), slice(tj * 16, (tj + 1) * 16))
+            h, w = occ[sl].shape
+            maps.pool[slot, LOGODDS, :h, :w] = np.where(occ[sl], 2.0, -1.0)
+            maps.pool[slot, STAMP, :h, :w] = stamp[sl]
+    return maps, occ, stamp
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(1.0, 9.0), st.floats(0.5, 3.0))
+def test_old_mask_and_old_fraction_follow_their_definitions(seed, oldest, hit):
+    rng = np.random.default_rng(seed)
+    maps, occ, stamp = _random_maps(rng)
+    rows, cols = occ.shape
+    old = occ & (stamp < oldest)
+    i0, j0, h, w = -5, 7, 60, 90  # a crop that leaves the map on two sides
+    crop = ls.old_mask(maps.pool, maps.table, 0, i0, j0, h, w, rows, cols, oldest)
+    ii, jj = np.mgrid[i0:i0 + h, j0:j0 + w]
+    inside = (ii >= 0) & (ii < rows) & (jj >= 0) & (jj < cols)
+    expect = np.zeros((h, w), dtype=bool)
+    expect[inside] = old[ii[inside], jj[inside]]
+    np.testing.assert_array_equal(crop.astype(bool), expect)
+
+    angles = np.linspace(-math.pi, math.pi, 40, endpoint=False)
+    ranges = rng.uniform(0.2, 2.5, 40)
+    ranges[::7] = 30.0  # no return: not valid
+    x, y, th = 2.0, 1.7, rng.uniform(-math.pi, math.pi)
+    n, v = ls.old_fraction(maps.pool, maps.table, 0, x, y, th, ranges, np.cos(angles), np.sin(angles),
+                           np.arange(40, dtype=np.int64), 0.0, 0.0, RES, rows, cols, 20.0, 0.0, hit, oldest)
+    oi, oj = np.argwhere(old).T
+    count = 0
+    for r, a in zip(ranges, angles):
+        if r >= 20.0:
+            continue
+        cj = math.floor((x + r * math.cos(th + a)) / RES)
+        ci = math.floor((y + r * math.sin(th + a)) / RES)
+        count += bool(np.any((oi - ci) ** 2 + (oj - cj) ** 2 <= hit * hit))
+    assert v == int(np.sum(ranges < 20.0)) and n == count
+    # ... which is the search's count for the unshifted, unturned scan on the dilated old cells
+    # (a crop of the whole map and a margin)
+    crop = ls.old_mask(maps.pool, maps.table, 0, -60, -60, rows + 120, cols + 120, rows, cols, oldest)
+    k = math.ceil(hit)
+    di, dj = np.mgrid[-k:k + 1, -k:k + 1]
+    near = ndimage.binary_dilation(crop, structure=di * di + dj * dj <= hit * hit).astype(np.uint8)
+    counts = ls.correlate(near, -60, -60, 0.0, 0.0, RES, x, y, th, ranges, np.cos(angles), np.sin(angles),
+                          np.arange(40, dtype=np.int64), 20.0, 0.0, 3, 0.01, 2)
+    assert counts[2, 3, 3] == n
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_correlate_counts_the_end_points_of_every_shifted_and_turned_scan(seed):
+    rng = np.random.default_rng(seed)
+    near = (rng.random((50, 61)) < 0.3).astype(np.uint8)
+    ox, oy = 1.0, -0.5
+    angles = np.linspace(-2.0, 2.0, 25)
+    ranges = rng.uniform(0.1, 1.6, 25)
+    ranges[3] = 9.0
+    x, y, th = ox + 1.5, oy + 1.2, rng.uniform(-math.pi, math.pi)
+    reach, turns, step = 6, 3, 0.02
+    counts = ls.correlate(near, 3, -2, ox, oy, RES, x, y, th, ranges, np.cos(angles), np.sin(angles),
+                          np.arange(25, dtype=np.int64), 5.0, 0.0, reach, step, turns)
+    assert counts.shape == (7, 13, 13)
+    for a in range(7):
+        t = th + (a - turns) * step
+        ok = ranges < 5.0
+        cj = np.floor((x + ranges[ok] * np.cos(t + angles[ok]) - ox) / RES).astype(int) + 2  # crop column 0: map column -2
+        ci = np.floor((y + ranges[ok] * np.sin(t + angles[ok]) - oy) / RES).astype(int) - 3  # crop row 0: map row 3
+        for di in range(13):
+            for dj in range(13):
+                i, j = ci + di - reach, cj + dj - reach
+                inside = (i >= 0) & (i < 50) & (j >= 0) & (j < 61)
+                assert counts[a, di, dj] == near[i[inside], j[inside]].sum(), (a, di, dj)
+
+
+def _box_ranges(pose, angles, walls):
+    """Ranges from ``pose`` to the nearest of axis-parallel wall segments ((x0, y0, x1, y1), ...)."""
+    x, y, th = pose
+    out = np.full(len(angles), np.inf)
+    for k, a in enumerate(angles):
+        c, s = math.cos(th + a), math.sin(th + a)
+        for x0, y0, x1, y1 in walls:
+            if y0 == y1 and abs(s) > 1e-12:  # horizontal
+                t = (y0 - y) / s
+                if t > 0 and min(x0, x1) <= x + t * c <= max(x0, x1):
+                    out[k] = min(out[k], t)
+            elif x0 == x1 and abs(c) > 1e-12:  # vertical
+                t = (x0 - x) / c
+                if t > 0 and min(y0, y1) <= y + t * s <= max(y0, y1):
+                    out[k] = min(out[k], t)
+    return np.where(np.isfinite(out), out, 50.0)
+
+
+def _estimator(walls, true, **params):
+    """A recorded-data fastslam with 3 particles whose shared old map (stamp 0) is the scan of
+    ``walls`` from ``true``, and whose travel is 100 m, so that those cells count as old."""
+    angles = np.radians(np.arange(-90.0, 90.5, 1.0))
+    setup = Setup(initial_pose=np.zeros(3), map_spec=MapSpec(RES, (-2.0, -2.0), (240, 480)),
+                  lidar=LidarSpec(angles=angles, max_range=50.0, range_sigma=0.01), recorded=True)
+    est = ESTIMATORS.create("fastslam", particles=3, **params)
+    est.reset(setup, np.random.default_rng(0))
+    ranges = _box_ranges(true, angles, walls)
+    for turn in np.radians([0.0, 90.0, 180.0, 270.0]):  # the old map: the place seen all round
+        pose = true + [0.0, 0.0, turn]
+        est.maps.integrate(pose[None], _box_ranges(pose, angles, walls), est.ca, est.sa, est.max_range,
+                           est.usable_range, particles=np.array([0]), stamp=0.0)
+    est.maps.resample(np.zeros(3, dtype=np.int64))
+    est.travel = 100.0
+    return est, ranges
+
+
+def _search(est, matched, ranges, oldest):
+    out = est._loop_search(np.ascontiguousarray(matched), ranges, oldest, np.ascontiguousarray(matched),
+                           np.zeros(3), np.zeros(3))
+    return None if out is None else out[0]
+
+
+ROOM = ((0.0, 0.0, 6.0, 0.0), (0.0, 4.0, 6.0, 4.0), (0.0, 0.0, 0.0, 4.0), (6.0, 0.0, 6.0, 2.5), (6.0, 3.2, 6.0, 4.0),
+        (2.0, 3.0, 2.0, 4.0))  # a room with a door on the right and a stub wall at the top
+
+
+def test_the_loop_search_snaps_particles_drifted_beyond_the_matcher_back_to_the_old_map():
+    true = np.array([3.5, 1.8, 0.2])
+    est, ranges = _estimator(ROOM, true, loop_reach=2.0)
+    oldest = est.travel - est.loop_age
+    drift = np.array([1.3, -0.6, math.radians(3.0)])
+    spread = np.array([[0.0, 0.0, 0.0], [0.02, -0.01, 0.002], [-0.03, 0.02, -0.003]])
+    matched = true + drift + spread
+    est.best = 1
+    out = _search(est, matched, ranges, oldest)
+    assert out is not None
+    # every particle moved by the best particle's correction and matched to the old map: back at
+    # the true pose within the matcher's finest steps (1.25 cm, 0.36 deg)
+    err = out - true
+    assert np.abs(err[:, :2]).max() < 0.0125 and np.abs(err[:, 2]).max() < math.radians(0.36)
+    # a particle that tracks the old map: the search does not run
+    assert _search(est, true + spread, ranges, oldest) is None
+    # on by default on recorded data (this setup), off in simulation; not before the robot has
+    # travelled loop_age
+    est0, _ = _estimator(ROOM, true)
+    assert est0.loop_reach == 2.0
+    sim = ESTIMATORS.create("fastslam")
+    sim.reset(dataclasses.replace(est0.setup, recorded=False), np.random.default_rng(0))
+    assert sim.loop_reach == 0.0
+    est2, _ = _estimator(ROOM, true, loop_reach=2.0, loop_age=200.0)
+    assert _search(est2, matched, ranges, est2.travel - est2.loop_age) is None
+    # beyond its reach it finds nothing that explains the scan
+    est3, _ = _estimator(ROOM, true, loop_reach=0.5)
+    assert _search(est3, matched, ranges, oldest) is None
+
+
+def test_the_loop_search_does_not_snap_along_a_corridor_it_cannot_place():
+    """A straight corridor longer than the scan sees: shifted across, the scan fits the old walls
+    again only at one lateral offset, but at every offset along the corridor. With no unique
+    pose the search keeps the plain match; in a room it would have snapped (above)."""
+    corridor = ((-1.0, 1.0, 22.0, 1.0), (-1.0, 4.0, 22.0, 4.0))
+    true = np.array([10.0, 2.5, 0.0])
+    est, ranges = _estimator(corridor, true, loop_reach=2.0, usable_range=4.0)
+    oldest = est.travel - est.loop_age
+    matched = np.ascontiguousarray(np.tile(true + [0.7, 0.8, 0.0], (3, 1)))
+    est.best = 0
+    assert _search(est, matched, ranges, oldest) is None
+    est.config.loop_unique = 0.0  # without the uniqueness test it snaps somewhere along the corridor
+    out = _search(est, matched, ranges, oldest)
+    assert out is not None and abs(out[0, 1] - true[1]) < 0.06
+
+
+def test_the_loop_search_settings_are_checked():
+    for bad in ({"loop_reach": -0.5}, {"loop_hit": 0.0}, {"loop_accept": 1.5}, {"loop_gain": 0.95}):
+        with pytest.raises(ValueError, match="loop_"):
+            ESTIMATORS.create("fastslam", **bad)
