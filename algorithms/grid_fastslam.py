@@ -322,19 +322,34 @@ class GridFastSLAM(Estimator):
         if v == 0 or n0 >= (c.loop_accept - c.loop_gain) * v:
             return None
         reach = int(math.ceil(self.loop_reach / res))
+        step = c.loop_hit / self.usable_range  # a turn that moves the farthest end point by one hit radius
+        turns = int(math.ceil(math.radians(c.loop_turn) / step))
+        need = max(c.loop_accept * v, n0 + c.loop_gain * v)
+        # branch and bound, one level: a search at every third shift and turn, on the old cells
+        # dilated by a bound's margin, bounds every fine count; most updates away from a loop (a
+        # new corridor) stop there
+        K = 3
+        far_turn = mp[sc.MAXR] * step / res
+        grow = ls.coarse_radius(hit, far_turn)
         half = int(math.ceil(self.usable_range / res)) + reach + 2
+        big = half + grow + K
         pi, pj = int(math.floor((y - oy) / res)), int(math.floor((x - ox) / res))
-        i0, j0 = pi - half, pj - half
-        old = ls.old_mask(pool, table, b, i0, j0, 2 * half + 1, 2 * half + 1, rows, cols, oldest)
+        old = ls.old_mask(pool, table, b, pi - big, pj - big, 2 * big + 1, 2 * big + 1, rows, cols, oldest)
         if not old.any():
             return None
+        coarse = ndimage.maximum_filter(old, size=2 * grow + 1, mode="constant")
+        bound = ls.correlate(coarse, pi - big, pj - big, ox, oy, res, x, y, th, ranges, self.ca, self.sa, self.bidx,
+                             mp[sc.MAXR], mp[sc.MINR], -(-reach // K), K, K * step, -(-turns // K))
+        if bound.max() < need:
+            return None
+        m = big - half
+        old = old[m:-m, m:-m]
+        i0, j0 = pi - half, pj - half
         k = int(math.ceil(hit))
         di, dj = np.mgrid[-k:k + 1, -k:k + 1]
         near = ndimage.binary_dilation(old, structure=di * di + dj * dj <= hit * hit).astype(np.uint8)
-        step = c.loop_hit / self.usable_range  # a turn that moves the farthest end point by one hit radius
-        turns = int(math.ceil(math.radians(c.loop_turn) / step))
         counts = ls.correlate(near, i0, j0, ox, oy, res, x, y, th, ranges, self.ca, self.sa, self.bidx,
-                              mp[sc.MAXR], mp[sc.MINR], reach, step, turns)
+                              mp[sc.MAXR], mp[sc.MINR], reach, 1, step, turns)
         top = counts.max()
         # the hit mask makes the peak a plateau a hit radius wide: take its pose nearest its centroid
         plateau = np.argwhere(counts == top)

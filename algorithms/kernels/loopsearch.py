@@ -85,13 +85,17 @@ def old_fraction(pool, table, p, x, y, th, ranges, ca, sa, bidx, ox, oy, res, ro
 
 
 @njit(cache=True, parallel=True)
-def correlate(near, i0, j0, ox, oy, res, x, y, th, ranges, ca, sa, bidx, max_range, min_range, reach, turn_step,
-              turns):
+def correlate(near, i0, j0, ox, oy, res, x, y, th, ranges, ca, sa, bidx, max_range, min_range, reach, stride,
+              turn_step, turns):
     """Hit counts (2 turns + 1, 2 reach + 1, 2 reach + 1) int32 of the scan from (x, y, th) turned by
-    (a - turns) x ``turn_step`` rad about (x, y) and shifted by (di - reach, dj - reach) cells (rows
-    in y, columns in x): how many end points fall on a set cell of ``near``, the crop of the map
-    (origin (ox, oy)) whose cell (0, 0) is the map's cell (i0, j0). End points whose shifted
-    window leaves the crop count only where it is inside."""
+    (a - turns) x ``turn_step`` rad about (x, y) and shifted by ((di - reach) stride, (dj - reach)
+    stride) cells (rows in y, columns in x): how many end points fall on a set cell of ``near``,
+    the crop of the map (origin (ox, oy)) whose cell (0, 0) is the map's cell (i0, j0). End points
+    whose shifted window leaves the crop count only where it is inside.
+
+    With ``stride`` k > 1, ``turn_step`` k times the fine one and ``near`` dilated by a further
+    hit + 3 cells (``coarse_radius``), each count bounds the fine counts of every pose within
+    (k - 1) / 2 cells and half a coarse turn of it: the search's branch-and-bound test."""
     H, W = near.shape
     nt = 2 * turns + 1
     S = 2 * reach + 1
@@ -108,12 +112,20 @@ def correlate(near, i0, j0, ox, oy, res, x, y, th, ranges, ca, sa, bidx, max_ran
             cj = int(np.floor((x + r * (c * ca[k] - s * sa[k]) - ox) / res)) - j0
             ci = int(np.floor((y + r * (s * ca[k] + c * sa[k]) - oy) / res)) - i0
             for di in range(S):
-                ii = ci + di - reach
+                ii = ci + (di - reach) * stride
                 if ii < 0 or ii >= H:
                     continue
                 row = near[ii]
                 for dj in range(S):
-                    jj = cj + dj - reach
+                    jj = cj + (dj - reach) * stride
                     if 0 <= jj < W and row[jj]:
                         counts[a, di, dj] += 1
     return counts
+
+
+def coarse_radius(hit, far_turn):
+    """Cells by which a coarse search's mask is dilated beyond the old cells (``correlate``): a fine
+    pose within one cell per axis and half a coarse turn of a coarse one moves an end point by
+    under sqrt 2 cells of shift plus ``far_turn`` cells of turn at the farthest beam, and each of
+    the two end point cells is floored (under sqrt 2 more); the fine mask is dilated by ``hit``."""
+    return int(np.ceil(hit + far_turn + 2.0 * np.sqrt(2.0)))

@@ -78,13 +78,13 @@ def test_old_mask_and_old_fraction_follow_their_definitions(seed, oldest, hit):
     di, dj = np.mgrid[-k:k + 1, -k:k + 1]
     near = ndimage.binary_dilation(crop, structure=di * di + dj * dj <= hit * hit).astype(np.uint8)
     counts = ls.correlate(near, -60, -60, 0.0, 0.0, RES, x, y, th, ranges, np.cos(angles), np.sin(angles),
-                          np.arange(40, dtype=np.int64), 20.0, 0.0, 3, 0.01, 2)
+                          np.arange(40, dtype=np.int64), 20.0, 0.0, 3, 1, 0.01, 2)
     assert counts[2, 3, 3] == n
 
 
 @settings(max_examples=15, deadline=None)
-@given(st.integers(0, 2**32 - 1))
-def test_correlate_counts_the_end_points_of_every_shifted_and_turned_scan(seed):
+@given(st.integers(0, 2**32 - 1), st.integers(1, 3))
+def test_correlate_counts_the_end_points_of_every_shifted_and_turned_scan(seed, stride):
     rng = np.random.default_rng(seed)
     near = (rng.random((50, 61)) < 0.3).astype(np.uint8)
     ox, oy = 1.0, -0.5
@@ -94,7 +94,7 @@ def test_correlate_counts_the_end_points_of_every_shifted_and_turned_scan(seed):
     x, y, th = ox + 1.5, oy + 1.2, rng.uniform(-math.pi, math.pi)
     reach, turns, step = 6, 3, 0.02
     counts = ls.correlate(near, 3, -2, ox, oy, RES, x, y, th, ranges, np.cos(angles), np.sin(angles),
-                          np.arange(25, dtype=np.int64), 5.0, 0.0, reach, step, turns)
+                          np.arange(25, dtype=np.int64), 5.0, 0.0, reach, stride, step, turns)
     assert counts.shape == (7, 13, 13)
     for a in range(7):
         t = th + (a - turns) * step
@@ -103,9 +103,42 @@ def test_correlate_counts_the_end_points_of_every_shifted_and_turned_scan(seed):
         ci = np.floor((y + ranges[ok] * np.sin(t + angles[ok]) - oy) / RES).astype(int) - 3  # crop row 0: map row 3
         for di in range(13):
             for dj in range(13):
-                i, j = ci + di - reach, cj + dj - reach
+                i, j = ci + (di - reach) * stride, cj + (dj - reach) * stride
                 inside = (i >= 0) & (i < 50) & (j >= 0) & (j < 61)
                 assert counts[a, di, dj] == near[i[inside], j[inside]].sum(), (a, di, dj)
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(1.0, 3.0))
+def test_the_coarse_search_bounds_every_fine_count_it_covers(seed, hit):
+    """The branch-and-bound test of the loop search is exact: every third shift and turn, on the old
+    cells dilated by ``coarse_radius``, counts at least as many end points as any fine pose within
+    one cell per axis and one fine turn of it, so a search whose bound is below the acceptance
+    threshold could not have accepted."""
+    rng = np.random.default_rng(seed)
+    old = (rng.random((160, 170)) < 0.01).astype(np.uint8)
+    k = math.ceil(hit)
+    di, dj = np.mgrid[-k:k + 1, -k:k + 1]
+    near = ndimage.binary_dilation(old, structure=di * di + dj * dj <= hit * hit).astype(np.uint8)
+    max_range = 3.0
+    angles = np.linspace(-math.pi, math.pi, 60, endpoint=False)
+    ranges = rng.uniform(0.2, max_range, 60)
+    step = hit * RES / max_range  # one fine turn moves the farthest end point by hit
+    reach, turns, K = 9, 6, 3
+    x, y, th = 4.1, 4.3, rng.uniform(-math.pi, math.pi)
+    args = (x, y, th, ranges, np.cos(angles), np.sin(angles), np.arange(60, dtype=np.int64), max_range, 0.0)
+    fine = ls.correlate(near, 0, 0, 0.0, 0.0, RES, *args, reach, 1, step, turns)
+    grow = ls.coarse_radius(hit, max_range * step / RES)
+    coarse = ndimage.maximum_filter(old, size=2 * grow + 1, mode="constant")
+    rc, tc = -(-reach // K), -(-turns // K)
+    bound = ls.correlate(coarse, 0, 0, 0.0, 0.0, RES, *args, rc, K, K * step, tc)
+    for a in range(2 * turns + 1):
+        ac = round((a - turns) / K) + tc
+        for i in range(2 * reach + 1):
+            ic = round((i - reach) / K) + rc
+            for j in range(2 * reach + 1):
+                jc = round((j - reach) / K) + rc
+                assert bound[ac, ic, jc] >= fine[a, i, j], (a, i, j)
 
 
 def _box_ranges(pose, angles, walls):

@@ -65,6 +65,30 @@ def test_real_log_cost_per_processed_scan(benchmark, shared_data, name, log):
     benchmark.pedantic(processed_scan, rounds=40, iterations=1, warmup_rounds=2)
 
 
+def test_real_log_cost_per_processed_scan_at_a_loop(benchmark, shared_data):
+    """The same, on the 40 processed scans of ACES from frame 3880, where the robot comes back to
+    its start after 160 m: the best particle's match explains under half its beams by old cells,
+    so the correlative loop search (2 m, 10 degrees) runs on most of these updates, the worst case
+    of its cost. Run with ``--benchmark-timer time.process_time`` for CPU time."""
+    from bench.data.carmen import read_carmen
+
+    ds = read_carmen(shared_data / "real" / "aces.raw.log.gz")
+    est = ESTIMATORS.create("fastslam", particles=30)
+    est.reset(ds.setup(), np.random.default_rng(np.random.SeedSequence([0, 0xE57])))
+    frames = iter(ds.frames())
+    for _, f in zip(range(3880), frames):
+        est.step(f)
+
+    def processed_scan():
+        for f in frames:
+            est.step(f)
+            if est.diagnostics.get("updated") and "ess" in est.diagnostics:
+                return
+
+    benchmark.group = "real log aces at its first loop, N=30, per processed scan"
+    benchmark.pedantic(processed_scan, rounds=40, iterations=1, warmup_rounds=2)
+
+
 @pytest.mark.parametrize("busy", [0, 1], ids=["quiet", "one-busy-process"])
 @pytest.mark.parametrize("threads", [1, 2])
 def test_step_cost_on_a_quiet_and_a_busy_machine(benchmark, threads, busy):
