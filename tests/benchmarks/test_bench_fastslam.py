@@ -39,20 +39,17 @@ def test_landmark_update_cost(benchmark, name):
     benchmark.pedantic(step, rounds=60, iterations=1, warmup_rounds=2)
 
 
-@pytest.mark.parametrize("name", ["fastslam", "fastslam-pso", "fastslam-de"])
-@pytest.mark.parametrize("log", ["aces", "intel"])
-def test_real_log_cost_per_processed_scan(benchmark, shared_data, name, log):
-    """One processed scan of a real CARMEN log (30 particles, 180 beams, 0.05 m cells, the defaults
-    for recorded data): each round steps the log until the filter has made one update (gated
-    frames cost microseconds). For CPU time rather than wall time, as GMapping's figure is given,
-    run with ``--benchmark-timer time.process_time``."""
+def _processed_scan_stepper(shared_data, log, name, warm, rng):
+    """A callable that steps the CARMEN log ``log`` until the filter has made one update (gated
+    frames cost microseconds), after ``warm`` frames of warm-up: 30 particles, the defaults for
+    recorded data."""
     from bench.data.carmen import read_carmen
 
     ds = read_carmen(shared_data / "real" / f"{log}.raw.log.gz")
     est = ESTIMATORS.create(name, particles=30)
-    est.reset(ds.setup(), np.random.default_rng(0))
+    est.reset(ds.setup(), rng)
     frames = iter(ds.frames())
-    for _, f in zip(range(600), frames):  # a map to match against
+    for _, f in zip(range(warm), frames):
         est.step(f)
 
     def processed_scan():
@@ -61,8 +58,18 @@ def test_real_log_cost_per_processed_scan(benchmark, shared_data, name, log):
             if est.diagnostics.get("updated") and "ess" in est.diagnostics:
                 return
 
+    return processed_scan
+
+
+@pytest.mark.parametrize("name", ["fastslam", "fastslam-pso", "fastslam-de"])
+@pytest.mark.parametrize("log", ["aces", "intel"])
+def test_real_log_cost_per_processed_scan(benchmark, shared_data, name, log):
+    """One processed scan of a real CARMEN log (30 particles, 180 beams, 0.05 m cells, the defaults
+    for recorded data), after 600 frames that build a map to match against. For CPU time rather
+    than wall time, as GMapping's figure is given, run with ``--benchmark-timer time.process_time``."""
+    step = _processed_scan_stepper(shared_data, log, name, 600, np.random.default_rng(0))
     benchmark.group = f"real log {log}, N=30, per processed scan"
-    benchmark.pedantic(processed_scan, rounds=40, iterations=1, warmup_rounds=2)
+    benchmark.pedantic(step, rounds=40, iterations=1, warmup_rounds=2)
 
 
 def test_real_log_cost_per_processed_scan_at_a_loop(benchmark, shared_data):
@@ -70,23 +77,10 @@ def test_real_log_cost_per_processed_scan_at_a_loop(benchmark, shared_data):
     its start after 160 m: the best particle's match explains under half its beams by old cells,
     so the correlative loop search (2 m, 10 degrees) runs on most of these updates, the worst case
     of its cost. Run with ``--benchmark-timer time.process_time`` for CPU time."""
-    from bench.data.carmen import read_carmen
-
-    ds = read_carmen(shared_data / "real" / "aces.raw.log.gz")
-    est = ESTIMATORS.create("fastslam", particles=30)
-    est.reset(ds.setup(), np.random.default_rng(np.random.SeedSequence([0, 0xE57])))
-    frames = iter(ds.frames())
-    for _, f in zip(range(3880), frames):
-        est.step(f)
-
-    def processed_scan():
-        for f in frames:
-            est.step(f)
-            if est.diagnostics.get("updated") and "ess" in est.diagnostics:
-                return
-
+    step = _processed_scan_stepper(shared_data, "aces", "fastslam", 3880,
+                                   np.random.default_rng(np.random.SeedSequence([0, 0xE57])))
     benchmark.group = "real log aces at its first loop, N=30, per processed scan"
-    benchmark.pedantic(processed_scan, rounds=40, iterations=1, warmup_rounds=2)
+    benchmark.pedantic(step, rounds=40, iterations=1, warmup_rounds=2)
 
 
 @pytest.mark.parametrize("busy", [0, 1], ids=["quiet", "one-busy-process"])
