@@ -11,7 +11,7 @@ from scipy.stats import chi2
 from .base import Estimator, MapEstimate
 from .kernels.motion import decompose
 from .registry import ESTIMATORS
-from .types import Frame, Setup, wrap_angle
+from .types import BeamGeometry, Frame, Setup, wrap_angle
 
 
 def se2_compose(a, b):
@@ -75,8 +75,8 @@ class KissICPOdometry(Estimator):
         )
         self.icp = KissICP(cfg)
         self.voxel = voxel
-        ang = np.asarray(lid.angles, float)
-        self.ca, self.sa = np.cos(ang), np.sin(ang)
+        self.geometry = BeamGeometry(lambda ang: (np.cos(ang), np.sin(ang)))
+        self.setup_angles = lid.angles
         self.start = np.asarray(setup.initial_pose, float)
         self.last_odom = None
         self.skipped = 0
@@ -91,8 +91,9 @@ class KissICPOdometry(Estimator):
 
     def step(self, frame: Frame) -> np.ndarray:
         r = np.asarray(frame.ranges, float)
+        ca, sa = self.geometry.get(self.setup_angles if frame.angles is None else frame.angles)
         ok = (r < self.lidar.max_range) & (r >= max(self.lidar.min_range, 1e-6))
-        pts = np.column_stack([r[ok] * self.ca[ok], r[ok] * self.sa[ok], np.zeros(ok.sum())])
+        pts = np.column_stack([r[ok] * ca[ok], r[ok] * sa[ok], np.zeros(ok.sum())])
         odom = np.asarray(frame.odom, float)
         inc = None if self.last_odom is None else self._to_4x4(se2_between(self.last_odom, odom))
         self.last_odom = odom

@@ -32,7 +32,7 @@ from .kernels import scoring as sc
 from .kernels.motion import sample_motion
 from .registry import ESTIMATORS, OPTIMISERS
 from .tilemaps import TiledMaps
-from .types import Frame, Setup
+from .types import BeamGeometry, Frame, Setup
 
 
 # defaults on recorded data (Setup.recorded), where scans come at the sensor's rate and the robot
@@ -187,11 +187,14 @@ class GridFastSLAM(Estimator):
         self.angular_update = float(c.angular_update) if c.angular_update >= 0 else (REAL_ANGULAR_UPDATE if rec else 0.0)
         usable = float(c.usable_range) if c.usable_range >= 0 else (REAL_USABLE_RANGE if rec else 0.0)
         self.usable_range = min(usable, self.max_range) if usable > 0 else self.max_range
-        ang = np.asarray(lid.angles, float)
-        self.ca, self.sa = np.cos(ang), np.sin(ang)
-        B = len(ang)
-        self.bidx = np.unique(np.linspace(0, B - 1, min(c.max_beams, B)).round().astype(np.int64))
-        self.coarse_bidx = self.bidx[:: max(1, c.match_coarse_skip)].copy()
+        def beams(ang):  # what the kernels take of a geometry: cosines, sines, the scored beams
+            B = len(ang)
+            bidx = np.unique(np.linspace(0, B - 1, min(c.max_beams, B)).round().astype(np.int64))
+            return np.cos(ang), np.sin(ang), bidx, bidx[:: max(1, c.match_coarse_skip)].copy()
+
+        self.geometry = BeamGeometry(beams)
+        self.setup_angles = lid.angles
+        self.ca, self.sa, self.bidx, self.coarse_bidx = self.geometry.get(lid.angles)
         match_window = c.match_window if c.match_window >= 0 else (REAL_MATCH_WINDOW if rec else 0)
         sigma = c.sigma if c.sigma > 0 else max(lid.range_sigma, res, REAL_SIGMA if rec else 0.0)
         self.free_prob = float(c.free_prob) if c.free_prob > 0 else (REAL_FREE_PROB if rec else SIM_FREE_PROB)
@@ -385,6 +388,11 @@ class GridFastSLAM(Estimator):
         c = self.config
         N = c.particles
         ranges = np.ascontiguousarray(frame.ranges, dtype=float)
+        # a scanner that changes geometry: this scan's own angles (an identity look-up otherwise)
+        self.ca, self.sa, self.bidx, self.coarse_bidx = self.geometry.get(
+            self.setup_angles if frame.angles is None else frame.angles)
+        if len(ranges) != len(self.ca):
+            raise ValueError(f"frame {frame.index}: {len(ranges)} ranges for {len(self.ca)} beam angles")
         odom = np.asarray(frame.odom, float)
         self.steps += 1
         if self.last_odom is None:  # first frame: every particle gets the same first scan, shared

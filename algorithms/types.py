@@ -4,8 +4,10 @@ These types are plain data: an estimator sees a :class:`Setup` once and then one
 per time step. They know nothing of the benchmark harness, so any robot program can build them.
 
 Conventions: poses are ``(x, y, theta)`` in metres and radians, theta counter-clockwise from +x
-and wrapped to (-pi, pi]. A LiDAR range equal to (or above) the sensor's ``max_range`` means
-"no return".
+and wrapped to (-pi, pi]. A LiDAR range equal to (or above) the sensor's ``max_range``, or below
+its ``min_range``, means "no return" (REP 117): neither a wall nor evidence of free space. A scan
+normally has the setup's beam angles; a scanner that changes geometry from scan to scan gives each
+frame its own ``angles``.
 """
 from __future__ import annotations
 
@@ -131,5 +133,31 @@ class Frame:
     t: float
     odom: np.ndarray  # (3,) raw odometry pose reading
     ranges: np.ndarray | None = None  # (B,) LiDAR ranges, >= max_range = no return
+    angles: np.ndarray | None = None  # (B,) this scan's own beam angles where the scanner changes geometry from scan to scan; None: the setup's ``lidar.angles``. A dataset hands the same array object for every scan of one geometry
     sightings: np.ndarray | None = None  # (K, 3): landmark id, range (m), bearing (rad)
     gt: np.ndarray | None = None  # (3,) ground-truth pose where known
+
+
+class BeamGeometry:
+    """Per-geometry values an estimator precomputes from beam angles (cosines, sines, the beams it
+    scores), recomputed only when a frame brings other angles: ``get(angles)`` is a dictionary look-up
+    by the array's identity (a dataset hands one array object per geometry) and by its values
+    after that, so a fixed-geometry log costs one identity test per scan."""
+
+    def __init__(self, make):
+        self.make = make  # angles (B,) -> whatever the estimator needs
+        self._by_id: dict = {}
+        self._by_value: dict = {}
+
+    def get(self, angles):
+        hit = self._by_id.get(id(angles))
+        if hit is not None and hit[0] is angles:
+            return hit[1]
+        a = np.ascontiguousarray(angles, dtype=float)
+        key = (len(a), a.tobytes())
+        val = self._by_value.get(key)
+        if val is None:
+            val = self.make(a)
+            self._by_value[key] = val
+        self._by_id[id(angles)] = (angles, val)
+        return val

@@ -17,6 +17,11 @@ class DatasetError(BenchError):
     """A dataset file or log cannot be read or is inconsistent."""
 
 
+class DataUnavailable(DatasetError):
+    """A named public log is neither cached nor to be had here (no network, no mirror, or a file
+    whose hash does not match): a suite skips its runs, saying why and how to fetch it."""
+
+
 class ConfigError(BenchError):
     """A command-line option, sensor profile, noise model or suite is malformed."""
 

@@ -191,9 +191,11 @@ def cmd_sensors(args):
 
 
 def _extra(sub):
+    from bench.cli.data import add_parsers as data_parsers
     from bench.cli.runs import add_parsers
 
     add_parsers(sub)
+    data_parsers(sub)
 
 
 _EXTRA_PARSERS = [_extra]

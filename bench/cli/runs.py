@@ -111,12 +111,15 @@ def _spec_for(args):
     from bench.data.sources import dataset_kind
 
     kind = dataset_kind(p)
-    reader = reader_for(p)
+    from bench.data.sources import _registry_name
+
+    named = _registry_name(ref)  # a public log by name: its runs are keyed on the name, not a cache path
+    reader = reader_for(Path(named + ".bag") if named else p)
     opts = check_options(ref, reader, _bag_kwargs(args), ConfigError)
     for k in (reader.path_options if reader else ()):
         if k in opts:
             opts[k] = str(Path(opts[k]).resolve())
-    ds = DataSpec(kind=kind, ref=str(p.resolve()) if kind != "scene" else ref, sensor=args.sensor, noise=args.noise,
+    ds = DataSpec(kind=kind, ref=ref if kind == "scene" or named else str(p.resolve()), sensor=args.sensor, noise=args.noise,
                   odom_noise=args.odom_noise, max_frames=args.max_frames, resolution=args.resolution,
                   options=tuple(sorted(opts.items())))
     from algorithms import ESTIMATORS
@@ -247,6 +250,13 @@ def cmd_run(args):
         rep = render_report(out, report_dir, title=f"fastslam-bench: {suite.name} suite",
                             suite_description=suite.description)
         print(f"report: {rep['markdown']} and {rep['html']}", file=sys.stderr)
+    gone = summary.get("unavailable") or {}
+    if gone:  # the last line: which logs were skipped, why, and how to get them
+        from bench.data.registry import ENV_MIRROR
+
+        print(f"skipped {len(gone)} log{'s' if len(gone) > 1 else ''} not available here ({'; '.join(gone.values())}); "
+              f"fetch {'them' if len(gone) > 1 else 'it'} with `fastslam-bench data fetch {' '.join(gone)}` where there is "
+              f"a network, or set {ENV_MIRROR} to a mirror, then run again", file=sys.stderr)
     return 0
 
 

@@ -24,7 +24,7 @@ import numpy as np
 
 from algorithms.types import LidarSpec, MapSpec, wrap_angle
 
-from bench.data.dataset import Dataset
+from bench.data.dataset import Dataset, pad_geometries, scan_geometries
 from bench.errors import DatasetError, located
 
 LOG_SUFFIXES = (".log", ".clf", ".carmen")
@@ -71,8 +71,12 @@ def read_carmen(path, resolution: float = 0.05, max_range: float | None = None, 
                 map_margin: float = 20.0, name: str | None = None, odom_at: str = "interpolate") -> Dataset:
     """Read a CARMEN log into a Dataset.
 
-    ``max_range``: the no-return value; by default the largest range in the log (CARMEN logs write
-    no-return as the sensor maximum). ``relations``: a Kuemmerle relations file, ``"auto"`` for
+    ``max_range``: the no-return value (readings at or above it are no return); by default the
+    log's no-return code where it has one (``no_return_code``: a value that recurs exactly at the
+    top of the readings), capped by the maximum a ROBOTLASER1 / RAWLASER line states; with neither,
+    every reading is a return. A laser line keeps its own geometry (FLASER: its reading count over
+    180 degrees; ROBOTLASER1 / RAWLASER: its start angle, field of view and resolution): a log
+    whose scans change geometry gives a Dataset with per-scan angles. ``relations``: a Kuemmerle relations file, ``"auto"`` for
     ``<log stem>.relations`` beside the log, or None. The map spec spans the odometry plus
     ``map_margin`` metres at ``resolution``. ``odom_at``: ``"interpolate"`` (the ODOM lines' pose at
     each laser line's timestamp, see the module doc) or ``"line"`` (the laser line's own pose).
@@ -85,6 +89,7 @@ def read_carmen(path, resolution: float = 0.05, max_range: float | None = None, 
     t, odom, scans = [], [], []
     odo_lines, odo_before = [], []  # every ODOM line's (t, x, y, theta); the last ODOM before each laser line
     geom = None
+    geoms = []  # each laser line's geometry: (tag, readings, start angle, fov, max range, resolution)
     last_odom = None
     try:
         fh = _open_text(path)
@@ -140,8 +145,9 @@ def read_carmen(path, resolution: float = 0.05, max_range: float | None = None, 
                 raise DatasetError(located(f"{path}:{lineno}", f"{tag} num_readings", "empty scan (0 readings)"))
             if geom is None:
                 geom = g
-            elif g[:2] != geom[:2]:
-                raise DatasetError(located(f"{path}:{lineno}", tag, f"scan geometry changes mid-log ({g[1]} readings after {geom[1]})"))
+            elif g[0] != geom[0]:
+                raise DatasetError(located(f"{path}:{lineno}", tag, f"{tag} lines after {geom[0]} lines: a log holds one laser"))
+            geoms.append(g)
             t.append(ts)
             odom.append(pose)
             odo_before.append(len(odo_lines) - 1)
@@ -150,20 +156,28 @@ def read_carmen(path, resolution: float = 0.05, max_range: float | None = None, 
         raise DatasetError(located(path, None, f"cannot read log ({type(e).__name__}: {e})")) from None
     if not scans:
         raise DatasetError(located(path, None, "no laser lines (FLASER, ROBOTLASER1, RAWLASER) in the log"))
-    ranges = np.array(scans, dtype=float)
-    if (ranges < 0).any():
-        k = int(np.argwhere(ranges < 0)[0][0])
+    index, distinct = scan_geometries(geoms)
+    angle_list = [_beam_angles(g) for g in distinct]
+    B = max(len(a) for a in angle_list)
+    flat = np.concatenate([np.asarray(r, float) for r in scans])
+    if (flat < 0).any():
+        k = next(i for i, r in enumerate(scans) if min(r) < 0)
         raise DatasetError(located(path, f"scan {k} ranges", "negative range"))
-    n = geom[1]
-    if geom[0] == "FLASER":
-        angles = np.linspace(-math.pi / 2, math.pi / 2, n)
-        mr = float(ranges.max()) if max_range is None else float(max_range)
-    else:
-        start, fov, angres = geom[2], geom[3], geom[5]
-        angles = start + np.arange(n) * (angres if angres > 0 else fov / max(n - 1, 1))
-        mr = float(geom[4]) if max_range is None else float(max_range)
-        mr = max(mr, float(ranges.max())) if max_range is None else mr
+    code = no_return_code(flat)
+    stated = [g[4] for g in distinct if g[0] != "FLASER" and g[4] > 0]
+    if max_range is not None:
+        mr = float(max_range)
+    elif stated:  # ROBOTLASER1 / RAWLASER state the sensor's maximum; a recurring top value below it is the code
+        mr = min(min(stated), code) if code is not None else min(stated)
+    elif code is not None:
+        mr = code
+    else:  # no code in the log: every reading is a return
+        mr = float(np.nextafter(flat.max(), np.inf))
+    ranges = np.full((len(scans), B), mr)
+    for k, r in enumerate(scans):
+        ranges[k, :len(r)] = r
     ranges = np.minimum(ranges, mr)
+    angles = angle_list[int(np.argmax([len(a) for a in angle_list]))]
     lidar = LidarSpec(angles=angles, max_range=mr, min_range=0.0, range_sigma=0.01)
     odom = np.array(odom, float)
     tt = np.array(t, float)
@@ -185,11 +199,46 @@ def read_carmen(path, resolution: float = 0.05, max_range: float | None = None, 
     if rel_path is not None:
         rel = relations_to_frames(read_relations(rel_path), tt, rel_path)
     nm = name or path.name.split(".")[0]
+    varying = len(distinct) > 1
     return Dataset(
         name=nm, t=tt, odom=odom, gt=np.full_like(odom, np.nan), map_spec=spec, ranges=ranges, lidar=lidar,
         relations=rel, meta={"source": "carmen", "log": str(path), "relations_file": str(rel_path) if rel_path else None,
-                             "laser": geom[0]}, source=str(path),
+                             "laser": geom[0], "no_return_code": code if code is not None and code >= mr else None},
+        source=str(path), scan_geometry=index if varying else None,
+        angle_sets=pad_geometries(angle_list) if varying else None,
     )
+
+
+def _beam_angles(g) -> np.ndarray:
+    """The beam angles of a laser line's geometry (``geoms`` in ``read_carmen``)."""
+    if g[0] == "FLASER":  # 180 degrees in front, first beam at -90
+        return np.linspace(-math.pi / 2, math.pi / 2, g[1])
+    n, start, fov, angres = g[1], g[2], g[3], g[5]
+    return start + np.arange(n) * (angres if angres > 0 else fov / max(n - 1, 1))
+
+
+NO_RETURN_MIN_SHARE = 1e-4  # the code must be at least this share of the readings (and 10 of them) ...
+NO_RETURN_DOMINANCE = 10.0  # ... and this many times as frequent as any other reading within 10 % below it
+
+
+def no_return_code(ranges) -> float | None:
+    """The value a laser log writes for no return, if it has one: the largest reading, when it
+    recurs exactly and far more often than any reading near it (81.83 m in the Intel log, 2.8 % of
+    its readings; 50.0 m in ACES, 0.8 %, where the next most frequent reading above 45 m occurs 40
+    times against 11139). Real ranges near the top of a scanner's range scatter; a code repeats."""
+    r = np.asarray(ranges, float).ravel()
+    if r.size == 0:
+        return None
+    top = float(r.max())
+    n_top = int((r == top).sum())
+    if n_top < max(10, NO_RETURN_MIN_SHARE * r.size):
+        return None
+    near = r[(r >= 0.9 * top) & (r < top)]
+    if near.size:
+        _, counts = np.unique(near, return_counts=True)
+        if n_top < NO_RETURN_DOMINANCE * counts.max():
+            return None
+    return top
 
 
 def _odometry_at(odom, t, odo, before):
@@ -276,9 +325,13 @@ def write_carmen(ds: Dataset, path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     lid = ds.lidar
-    a = np.asarray(lid.angles)
-    inc = float((a[-1] - a[0]) / (len(a) - 1)) if len(a) > 1 else 0.0
-    fov = float(a[-1] - a[0]) if len(a) > 1 else 0.0
+
+    def header(a):  # start angle, field of view, resolution of one geometry (every line carries its own)
+        a = np.asarray(a, float)
+        inc = float((a[-1] - a[0]) / (len(a) - 1)) if len(a) > 1 else 0.0
+        return float(a[0]), float(a[-1] - a[0]) if len(a) > 1 else 0.0, inc
+
+    heads = {}
     opener = gzip.open if path.suffix == ".gz" else open
     tmp = path.with_name(path.name + ".tmp")
     with opener(tmp, "wt") as fh:
@@ -290,8 +343,11 @@ def write_carmen(ds: Dataset, path) -> Path:
             x, y, th = (repr(float(v)) for v in ds.odom[k])
             ts = repr(float(ds.t[k]))
             fh.write(f"ODOM {x} {y} {th} 0 0 0 {ts} fastslam-bench {ts}\n")
-            rr = " ".join(repr(float(v)) for v in ds.ranges[k])
-            fh.write(f"ROBOTLASER1 0 {float(a[0])!r} {fov!r} {inc!r} {lid.max_range!r} 0.01 0 {len(a)} {rr} 0 "
+            a = ds.scan_angles(k)
+            h = heads.get(id(a)) or heads.setdefault(id(a), header(a))
+            r = ds.scan_ranges(k)
+            rr = " ".join(repr(float(v)) for v in r)
+            fh.write(f"ROBOTLASER1 0 {h[0]!r} {h[1]!r} {h[2]!r} {lid.max_range!r} 0.01 0 {len(r)} {rr} 0 "
                      f"{x} {y} {th} {x} {y} {th} 0 0 0 0 0 {ts} fastslam-bench {ts}\n")
     tmp.replace(path)
     return path

@@ -21,7 +21,16 @@ occ                     (rows, cols) bool  ground-truth occupancy (empty when un
 map_spec                (5,)               resolution, origin x, origin y, rows, cols
 alphas                  (4,)               odometry noise parameters of the motion model
 relations               (R, 5)             frame i, frame j, dx, dy, dtheta (real logs)
+scan_geometry           (T,) int           scans that change geometry: frame k's beam angles
+                                           are row scan_geometry[k] of angle_sets (version 2)
+angle_sets              (G, B)             the beam angles of each geometry, NaN after its
+                                           last beam; frame k has the first n of ranges[k]
 ======================  =================  ==================================================
+
+A scanner that changes geometry from scan to scan (beam count, start angle) keeps each scan's own
+angles: ``ranges`` is then (T, B) for the widest geometry, frame k's scan its first n_g values
+(the rest is padding, never read), and ``lidar.angles`` the widest geometry's angles. Files with
+one geometry are written as version 1, as before.
 """
 from __future__ import annotations
 
@@ -38,10 +47,30 @@ from algorithms.types import Frame, LandmarkSensorSpec, LidarSpec, MapSpec, Setu
 from bench.errors import DatasetError, located
 
 FORMAT = "fastslam-bench-dataset"
-VERSION = 1
+VERSION = 2  # the newest this code reads; a file without per-scan geometry is written as version 1
 
 _ARRAYS = ("t", "odom", "gt", "ranges", "angles", "lidar", "sight_ptr", "sightings", "landmarks",
-           "landmark_sensor", "occ", "map_spec", "alphas", "relations")
+           "landmark_sensor", "occ", "map_spec", "alphas", "relations", "scan_geometry", "angle_sets")
+
+
+def scan_geometries(keys) -> tuple[np.ndarray, list]:
+    """Group scans by geometry: ``keys`` is one hashable per scan (its beam count, first angle and
+    increment, as the reader sees them); returns (index (T,) into the distinct keys, the distinct
+    keys in order of first appearance)."""
+    index: dict = {}
+    out = np.empty(len(keys), dtype=np.int64)
+    for k, key in enumerate(keys):
+        out[k] = index.setdefault(key, len(index))
+    return out, list(index)
+
+
+def pad_geometries(angle_list) -> np.ndarray:
+    """(G, B) angle sets, NaN after each geometry's last beam, from a list of angle arrays."""
+    B = max(len(a) for a in angle_list)
+    out = np.full((len(angle_list), B), np.nan)
+    for g, a in enumerate(angle_list):
+        out[g, :len(a)] = a
+    return out
 
 
 @dataclass
@@ -62,9 +91,54 @@ class Dataset:
     relations: np.ndarray | None = None
     meta: dict = field(default_factory=dict)
     source: str = ""
+    scan_geometry: np.ndarray | None = None  # (T,) row of angle_sets per scan, for a scanner that changes geometry
+    angle_sets: np.ndarray | None = None  # (G, B), NaN after each geometry's last beam
 
     def __post_init__(self):
+        self._angles = None
         self.validate()
+        if self.scan_geometry is not None:
+            counts = np.isfinite(self.angle_sets).sum(axis=1)
+            self._counts = counts.astype(np.int64)
+            self._angles = [np.ascontiguousarray(self.angle_sets[g, :counts[g]]) for g in range(len(counts))]
+
+    @property
+    def varying_geometry(self) -> bool:
+        """The scans change geometry (beam count or angles) from scan to scan."""
+        return self.scan_geometry is not None
+
+    def scan_angles(self, k: int) -> np.ndarray:
+        """Scan k's beam angles (the same array object for every scan of one geometry)."""
+        if self._angles is None:
+            return self.lidar.angles
+        return self._angles[int(self.scan_geometry[k])]
+
+    def scan_ranges(self, k: int) -> np.ndarray:
+        """Scan k's ranges, without the padding of a narrower geometry."""
+        if self._angles is None:
+            return self.ranges[k]
+        return self.ranges[k, :self._counts[int(self.scan_geometry[k])]]
+
+    def beam_counts(self) -> dict:
+        """Beams per scan -> number of scans."""
+        if not self.has_scans:
+            return {}
+        if self._angles is None:
+            return {int(self.ranges.shape[1]): len(self)}
+        n = self._counts[self.scan_geometry]
+        vals, cnt = np.unique(n, return_counts=True)
+        return {int(v): int(c) for v, c in zip(vals, cnt)}
+
+    def no_return_count(self) -> int:
+        """Readings that are no return (at or above the maximum range, or below the minimum)."""
+        if not self.has_scans:
+            return 0
+        r = self.ranges
+        bad = (r >= self.lidar.max_range) | (r < self.lidar.min_range)
+        if self._angles is not None:
+            valid = np.arange(r.shape[1])[None, :] < self._counts[self.scan_geometry][:, None]
+            bad &= valid
+        return int(bad.sum())
 
     # ------------------------------------------------------------------ basics
     def __len__(self) -> int:
@@ -122,6 +196,20 @@ class Dataset:
             if (self.ranges < 0).any():
                 k, b = (int(v) for v in np.argwhere(self.ranges < 0)[0])
                 raise DatasetError(located(where, f"ranges[{k}][{b}]", "negative range"))
+        if self.scan_geometry is not None:
+            sg, a = self.scan_geometry, self.angle_sets
+            if self.ranges is None or a is None:
+                raise DatasetError(located(where, "scan_geometry", "per-scan geometry needs ranges and angle_sets"))
+            if sg.shape != (T,) or not np.issubdtype(sg.dtype, np.integer):
+                raise DatasetError(located(where, "scan_geometry", f"expected {T} integers, got shape {sg.shape}"))
+            if a.ndim != 2 or a.shape[1] != self.ranges.shape[1] or len(a) == 0:
+                raise DatasetError(located(where, "angle_sets", f"expected shape (geometries, {self.ranges.shape[1]}), got {a.shape}"))
+            if sg.min() < 0 or sg.max() >= len(a):
+                raise DatasetError(located(where, "scan_geometry", f"indices must be in [0, {len(a)})"))
+            fin = np.isfinite(a)
+            n = fin.sum(axis=1)
+            if (n == 0).any() or (fin != (np.arange(a.shape[1])[None, :] < n[:, None])).any():
+                raise DatasetError(located(where, "angle_sets", "each geometry needs >= 1 finite angle, then NaN padding only"))
         if self.sight_ptr is not None:
             if self.sight_ptr.shape != (T + 1,) or self.sight_ptr[0] != 0 or (np.diff(self.sight_ptr) < 0).any() \
                     or self.sightings is None or self.sight_ptr[-1] != len(self.sightings):
@@ -138,7 +226,8 @@ class Dataset:
             index=k,
             t=float(self.t[k]),
             odom=self.odom[k],
-            ranges=self.ranges[k] if self.ranges is not None else None,
+            ranges=self.scan_ranges(k) if self.ranges is not None else None,
+            angles=self._angles[int(self.scan_geometry[k])] if self._angles is not None else None,
             sightings=sight,
             gt=self.gt[k] if np.isfinite(self.gt[k]).all() else None,
         )
@@ -185,6 +274,7 @@ class Dataset:
             ranges=None if self.ranges is None else self.ranges[:n], lidar=self.lidar, sight_ptr=sp,
             sightings=sg, landmarks=self.landmarks, landmark_sensor=self.landmark_sensor, occ=self.occ,
             alphas=self.alphas, relations=rel, meta={**self.meta, "truncated": n}, source=self.source,
+            scan_geometry=None if self.scan_geometry is None else self.scan_geometry[:n], angle_sets=self.angle_sets,
         )
 
     # ------------------------------------------------------------------ summary
@@ -196,9 +286,11 @@ class Dataset:
             "source": self.source or self.meta.get("source", ""),
             "frames": len(self),
             "scans": int(len(self)) if self.has_scans else 0,
-            "beams": self.lidar.beams if self.has_scans else 0,
+            "beams": (self.lidar.beams if not self.varying_geometry else
+                      ", ".join(f"{b} ({c} scans)" for b, c in self.beam_counts().items())) if self.has_scans else 0,
             "fov_deg": round(math.degrees(self.lidar.fov), 3) if self.has_scans else 0.0,
             "max_range_m": self.lidar.max_range if self.has_scans else None,
+            "no_return_readings": self.no_return_count(),
             "duration_s": round(float(self.t.max() - self.t.min()), 3),
             "path_length_m": round(path, 3),
             "path_length_from": "ground truth" if self.has_ground_truth else "odometry",
@@ -208,7 +300,11 @@ class Dataset:
             "relations": int(len(self.relations)) if self.relations is not None else 0,
             "map": f"{self.map_spec.shape[1]} x {self.map_spec.shape[0]} cells at {self.map_spec.resolution:g} m",
         }
-        for k in ("scene", "sensor", "noise", "seed", "scan_topic", "odometry", "pose_frame"):
+        if self.varying_geometry:
+            d["scan_geometries"] = "; ".join(
+                f"{len(a)} beams from {math.degrees(a[0]):.2f} deg by {math.degrees(a[1] - a[0]) if len(a) > 1 else 0:.3f} deg"
+                f" ({int((self.scan_geometry == g).sum())} scans)" for g, a in enumerate(self._angles))
+        for k in ("no_return_code", "scene", "sensor", "noise", "seed", "scan_topic", "odometry", "pose_frame"):
             if k in self.meta:
                 d[k] = self.meta[k]
         for k, v in (self.meta.get("range_counts") or {}).items():  # ROS bags: REP 117 readings, kept and counted
@@ -222,7 +318,7 @@ class Dataset:
         ms = self.map_spec
         arrays = {
             "format": np.array(FORMAT),
-            "version": np.array(VERSION),
+            "version": np.array(2 if self.varying_geometry else 1),
             "name": np.array(self.name),
             "meta": np.array(json.dumps(self.meta)),
             "t": self.t, "odom": self.odom, "gt": self.gt,
@@ -244,6 +340,9 @@ class Dataset:
             arrays["occ"] = self.occ
         if self.relations is not None:
             arrays["relations"] = self.relations
+        if self.varying_geometry:
+            arrays["scan_geometry"] = self.scan_geometry
+            arrays["angle_sets"] = self.angle_sets
         tmp = path.with_name(path.name + ".tmp")
         with open(tmp, "wb") as fh:
             np.savez_compressed(fh, **arrays)
@@ -292,4 +391,5 @@ class Dataset:
             sight_ptr=a.get("sight_ptr"), sightings=a.get("sightings"), landmarks=a.get("landmarks"),
             landmark_sensor=ls, occ=a.get("occ"), alphas=tuple(a.get("alphas", (0.005, 0.005, 0.01, 0.01))),
             relations=a.get("relations"), meta=meta, source=str(path),
+            scan_geometry=a.get("scan_geometry"), angle_sets=a.get("angle_sets"),
         )

@@ -33,7 +33,7 @@ import numpy as np
 
 from algorithms.types import LidarSpec, MapSpec, se2_between, se2_compose, wrap_angle
 
-from bench.data.dataset import Dataset
+from bench.data.dataset import Dataset, pad_geometries, scan_geometries
 from bench.errors import DatasetError, located
 from bench.data.formats import nearest_stamps, yaw_of_quaternion
 
@@ -134,6 +134,7 @@ def read_rosbag(path, scan_topic: str | None = None, odom_topic: str | None = No
         tf_dyn: list[tuple] = []  # (stamp, parent, child, x, y, yaw)
         tf_static: dict = {}
         geom = None
+        geoms = []
         frame = None
         counts = {"no_return": 0, "too_close": 0, "invalid": 0}
         for conn, _t, raw in reader.messages(connections=use):
@@ -143,13 +144,13 @@ def read_rosbag(path, scan_topic: str | None = None, odom_topic: str | None = No
                      float(msg.range_min), float(msg.range_max))
                 if geom is None:
                     geom, frame = g, msg.header.frame_id
-                elif g[:3] != geom[:3]:
-                    raise DatasetError(located(path, conn.topic, f"scan geometry changes at scan {len(scans)} "
-                                                                 f"({g[0]} beams from {g[1]} rad after {geom[0]} from {geom[1]})"))
+                if not g[0]:
+                    raise DatasetError(located(path, conn.topic, f"scan {len(scans)} is empty (0 ranges)"))
+                geoms.append(g[:3])  # each scan keeps its own beam count, first angle and increment
                 r = np.asarray(msg.ranges, dtype=float)
-                rmin, rmax = g[3], g[4]
+                rmin, rmax = geom[3], geom[4]
                 nan = np.isnan(r)
-                far = ~nan & (r > rmax)  # +inf included
+                far = ~nan & (r >= rmax)  # REP 117: at or above range_max (+inf included) is no return
                 near = ~nan & (r < rmin)  # -inf included
                 counts["no_return"] += int(far.sum())
                 counts["too_close"] += int(near.sum())
@@ -179,9 +180,13 @@ def read_rosbag(path, scan_topic: str | None = None, odom_topic: str | None = No
     if not scans:
         raise DatasetError(located(path, None, "the bag holds no laser scans"))
     t = np.array(stamps, float)
-    ranges = np.array(scans, float)
     n, amin, ainc, rmin, rmax = geom
-    angles = amin + np.arange(n) * ainc
+    index, distinct = scan_geometries(geoms)
+    angle_list = [a0 + np.arange(k) * inc for k, a0, inc in distinct]
+    B = max(len(a) for a in angle_list)
+    ranges = np.full((len(scans), B), float(rmax))  # padding after a narrower scan's last beam: never read
+    for k, r in enumerate(scans):
+        ranges[k, :len(r)] = r
     frame = (frame or "").lstrip("/")
     # odometry: the odometry topic, or the /tf chain odom -> base
     if odo_t:
@@ -213,7 +218,8 @@ def read_rosbag(path, scan_topic: str | None = None, odom_topic: str | None = No
             pose_frame = "laser"
             odom = se2_compose(odom, np.array([mx, my, myaw]))
         else:
-            angles = angles + myaw
+            angle_list = [a + myaw for a in angle_list]
+    angles = angle_list[int(np.argmax([len(a) for a in angle_list]))]
     lidar = LidarSpec(angles=angles, max_range=float(rmax), min_range=float(rmin), range_sigma=0.01)
     lo = odom[:, :2].min(axis=0) - map_margin
     hi = odom[:, :2].max(axis=0) + map_margin
@@ -242,8 +248,10 @@ def read_rosbag(path, scan_topic: str | None = None, odom_topic: str | None = No
     meta = {"source": "rosbag", "bag": str(path), "scan_topic": scan_c[0].topic, "odometry": odom_source,
             "laser_frame": frame, "pose_frame": pose_frame, "relations_file": str(rel_path) if rel_path else None,
             "ground_truth_file": str(gt) if gt is not None else None, "range_counts": counts}
+    varying = len(distinct) > 1
     return Dataset(name=name or root.name.split(".")[0], t=t, odom=odom, gt=gt_arr, map_spec=spec, ranges=ranges,
-                   lidar=lidar, relations=rel, meta=meta, source=str(path))
+                   lidar=lidar, relations=rel, meta=meta, source=str(path), scan_geometry=index if varying else None,
+                   angle_sets=pad_geometries(angle_list) if varying else None)
 
 
 def _relations_in(rel, m):
@@ -296,8 +304,6 @@ def write_rosbag2(ds: Dataset, out, storage: str = "sqlite3") -> Path:
     Transform, TStamped = T["geometry_msgs/msg/Transform"], T["geometry_msgs/msg/TransformStamped"]
     Odometry, LaserScan, TFMessage, Clock = T[ODOM_TYPE], T[SCAN_TYPE], T[TF_TYPE], T["rosgraph_msgs/msg/Clock"]
     lid = ds.lidar
-    ang = np.asarray(lid.angles, float)
-    inc = float(ang[1] - ang[0]) if len(ang) > 1 else 0.0
     zero6 = np.zeros(36)
 
     def stamp(t):
@@ -335,7 +341,9 @@ def write_rosbag2(ds: Dataset, out, storage: str = "sqlite3") -> Path:
             o = ds.odom[k]
             w.write(c_odom, ns, ts.serialize_cdr(odom_msg(st, "odom", "base_link", o), ODOM_TYPE))
             w.write(c_tf, ns, ts.serialize_cdr(tf_msg(st, "odom", "base_link", *o), TF_TYPE))
-            r = np.asarray(ds.ranges[k], np.float32)
+            ang = ds.scan_angles(k)  # each scan its own geometry
+            inc = float(ang[1] - ang[0]) if len(ang) > 1 else 0.0
+            r = np.asarray(ds.scan_ranges(k), np.float32)
             r = np.where(r >= lid.max_range, np.float32(np.inf), r)  # REP 117: no return is +inf
             scan = LaserScan(header=Header(stamp=st, frame_id="laser"), angle_min=float(ang[0]), angle_max=float(ang[-1]),
                              angle_increment=inc, time_increment=0.0, scan_time=0.0, range_min=float(lid.min_range),

@@ -45,14 +45,24 @@ class SensorProfile:
     landmark_fov_deg: float | None = None
     landmark_range_sigma: float | None = None
     landmark_bearing_sigma_deg: float = 1.0
+    # a scanner that changes geometry from scan to scan: (beams, first beam deg, step deg) per
+    # geometry, used in turn (scan k has geometry k mod G); () for one fixed geometry
+    geometries: tuple = ()
 
-    def lidar(self, resolution: float = 1.0) -> LidarSpec:
-        k = resolution if self.in_pixels else 1.0
+    def angle_sets(self) -> list:
+        """The beam angles of each geometry (one array for a fixed scanner)."""
+        if self.geometries:
+            return [np.radians(first + step * np.arange(n)) for n, first, step in self.geometries]
         fov = math.radians(self.fov_deg)
         if self.fov_deg >= 360.0 - 1e-9:
-            angles = -math.pi + np.arange(self.beams) * (2 * math.pi / self.beams)
-        else:
-            angles = np.linspace(-fov / 2, fov / 2, self.beams)
+            return [-math.pi + np.arange(self.beams) * (2 * math.pi / self.beams)]
+        return [np.linspace(-fov / 2, fov / 2, self.beams)]
+
+    def lidar(self, resolution: float = 1.0) -> LidarSpec:
+        """The sensor's LidarSpec: for a scanner that changes geometry, its widest geometry."""
+        k = resolution if self.in_pixels else 1.0
+        sets = self.angle_sets()
+        angles = sets[int(np.argmax([len(a) for a in sets]))]
         return LidarSpec(angles=angles, max_range=self.max_range * k, min_range=self.min_range * k,
                          range_sigma=self.range_sigma * k)
 
@@ -80,6 +90,12 @@ PROFILES: dict[str, SensorProfile] = {
                       beams=1081, fov_deg=270.0, max_range=30.0, range_sigma=0.03, min_range=0.1, landmark_range_sigma=0.05),
         SensorProfile("sparse", "a cheap sparse ranger: 36 beams over 360 deg, 8 m, sigma 0.05 m",
                       beams=36, fov_deg=360.0, max_range=8.0, range_sigma=0.05),
+        SensorProfile("sick-181", "a SICK LMS with 181 beams over 180 deg at 1 deg steps, first beam at -90 deg, 30 m, sigma 0.01 m",
+                      beams=181, fov_deg=180.0, max_range=30.0, range_sigma=0.01, landmark_range_sigma=0.05),
+        SensorProfile("sick-changing", "the Freiburg clinic log's SICK, whose scans change geometry: 180 beams from -89.75, "
+                      "181 from -90, 180 from -89.5 and 180 from -89.25 deg, at 1 deg steps, in turn; 30 m, sigma 0.01 m",
+                      beams=181, fov_deg=180.0, max_range=30.0, range_sigma=0.01, landmark_range_sigma=0.05,
+                      geometries=((180, -89.75, 1.0), (181, -90.0, 1.0), (180, -89.5, 1.0), (180, -89.25, 1.0))),
     ]
 }
 

@@ -18,7 +18,7 @@ from algorithms.kernels.raycast import raycast, visible_landmarks
 from algorithms.types import wrap_angle
 
 from bench import user_cache
-from bench.data.dataset import VERSION, Dataset
+from bench.data.dataset import VERSION, Dataset, pad_geometries
 from bench.errors import ConfigError
 from bench.data.scene import Scene, load_scene
 from bench.data.sensors import NoiseModel, get_profile
@@ -74,8 +74,20 @@ def simulate(scene: Scene | str, seed: int = 0, sensor: str | None = None, noise
     odom = noisy_odometry(gt, scene.alphas, r_odom, odom_noise)
 
     ox, oy = scene.map_spec.origin
-    true_ranges = raycast(scene.occ, ox, oy, res, gt, np.asarray(lidar.angles, float), lidar.max_range)
-    ranges = nm.corrupt_ranges(r_scan, true_ranges, lidar)
+    sets = profile.angle_sets()
+    geometry = angle_sets = None
+    if len(sets) == 1:
+        true_ranges = raycast(scene.occ, ox, oy, res, gt, np.asarray(lidar.angles, float), lidar.max_range)
+        ranges = nm.corrupt_ranges(r_scan, true_ranges, lidar)
+    else:  # a scanner that changes geometry: scan k has geometry k mod G, padded to the widest
+        geometry = np.arange(T, dtype=np.int64) % len(sets)
+        angle_sets = pad_geometries(sets)
+        true_ranges = np.full((T, angle_sets.shape[1]), lidar.max_range)
+        for g, a in enumerate(sets):
+            rows = np.flatnonzero(geometry == g)
+            true_ranges[rows, :len(a)] = raycast(scene.occ, ox, oy, res, gt[rows], np.asarray(a, float), lidar.max_range)
+        ranges = nm.corrupt_ranges(r_scan, true_ranges, lidar)
+        ranges[~np.isfinite(angle_sets[geometry])] = lidar.max_range
 
     ptr = np.zeros(T + 1, dtype=np.int64)
     rows = []
@@ -102,6 +114,7 @@ def simulate(scene: Scene | str, seed: int = 0, sensor: str | None = None, noise
         name=f"{scene.name}", t=t, odom=odom, gt=gt, map_spec=scene.map_spec, ranges=ranges, lidar=lidar,
         sight_ptr=ptr, sightings=sightings, landmarks=scene.landmarks.copy(), landmark_sensor=lms,
         occ=scene.occ.copy(), alphas=scene.alphas, meta=meta, source=f"simulated:{scene.name}",
+        scan_geometry=geometry, angle_sets=angle_sets,
     )
 
 

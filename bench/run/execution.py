@@ -11,6 +11,7 @@ import traceback
 
 import numpy as np
 
+from bench.errors import DataUnavailable
 from bench.run.memory import RunPeakMemory
 from bench.run.plugins import load_plugin
 
@@ -98,6 +99,31 @@ def open_run_dataset(spec):
                         resolution=d.resolution, max_frames=d.max_frames, **dict(d.options))
 
 
+UNAVAILABLE = "log not available"  # how a skipped run's error starts when its public log could not be had
+
+
+def new_record(spec) -> dict:
+    """A run's record before it runs: what ran, status ok."""
+    rec = {
+        "suite": spec.suite, "experiment": spec.experiment, "run": spec.name, "estimator": spec.estimator,
+        "params": json.dumps(dict(spec.params), default=str), "dataset": spec.data.label, "dataset_kind": spec.data.kind,
+        "sensor": spec.data.sensor, "noise": spec.data.noise, "odom_noise": spec.data.odom_noise, "seed": spec.seed,
+        "status": "ok", "error": "",
+    }
+    for k, v in spec.params:
+        rec[f"p_{k}"] = v
+    return rec
+
+
+def unavailable_payload(spec, reason: str) -> dict:
+    """The stored result of a run whose public log cannot be had here: skipped, saying why and how
+    to fetch it (a later run of the suite tries again)."""
+    rec = new_record(spec)
+    rec["status"] = "skipped"
+    rec["error"] = f"{UNAVAILABLE}: {reason}"
+    return {"record": rec}
+
+
 def execute(spec, threads: int | None = None, plugins: tuple = (), dataset=None) -> dict:
     """Run one spec; never raises: failures come back as a record with status 'failed'. ``dataset``
     is the spec's Dataset when the caller opened it already (``slam`` does, to refuse bad input
@@ -112,20 +138,16 @@ def execute(spec, threads: int | None = None, plugins: tuple = (), dataset=None)
     for p in plugins:
         load_plugin(p)
     warm_up([spec])
-    rec = {
-        "suite": spec.suite, "experiment": spec.experiment, "run": spec.name, "estimator": spec.estimator,
-        "params": json.dumps(dict(spec.params), default=str), "dataset": spec.data.label, "dataset_kind": spec.data.kind,
-        "sensor": spec.data.sensor, "noise": spec.data.noise, "odom_noise": spec.data.odom_noise, "seed": spec.seed,
-        "status": "ok", "error": "",
-    }
-    for k, v in spec.params:
-        rec[f"p_{k}"] = v
+    rec = new_record(spec)
     payload = {"record": rec}
     t_start = time.perf_counter()
     memory = RunPeakMemory()
     memory.start()
     try:
         _execute(spec, rec, payload, t_start, dataset, memory)
+    except DataUnavailable as e:
+        rec["status"] = "skipped"
+        rec["error"] = f"{UNAVAILABLE}: {e}"
     except RunTimeout as e:
         rec["status"] = "timeout"
         rec["error"] = str(e)

@@ -50,6 +50,7 @@ def run_specs(specs, out, jobs: int | None = None, scheduler: str | None = None,
     store.clean_stale()
     status = store.statuses()
     retry = {r for r, s in status.items() if s in FAILED_STATUSES} if retry_failed else set()
+    again = store.unavailable()  # runs whose log could not be had last time: tried again
     todo, seen = [], set()
     failed_done = 0
     for s in specs:
@@ -57,16 +58,17 @@ def run_specs(specs, out, jobs: int | None = None, scheduler: str | None = None,
         if rid in seen:
             continue
         seen.add(rid)
-        if rid in status and rid not in retry:
+        if rid in status and rid not in retry and rid not in again:
             failed_done += status[rid] in FAILED_STATUSES
             continue
         todo.append((rid, s))
     todo.sort(key=lambda item: -_cost(item[1]))  # longest first: the pool's tail stays short
     summary = {"total": len(seen), "duplicates": len(specs) - len(seen), "skipped_done": len(seen) - len(todo),
                "failed_done": failed_done, "retried": sum(1 for rid, _ in todo if rid in retry),
-               "ok": 0, "failed": 0, "skipped": 0, "timeout": 0}
+               "ok": 0, "failed": 0, "skipped": 0, "timeout": 0, "unavailable": {}}
     if not todo:
         return summary
+    todo, missing, summary["unavailable"] = _available(todo, progress)
     jobs = jobs or os.cpu_count() or 1
     if not scheduler:  # compile once here (and say so), so the workers load the kernels from numba's cache
         from bench.run.execution import warm_up
@@ -85,6 +87,11 @@ def run_specs(specs, out, jobs: int | None = None, scheduler: str | None = None,
         bar.update(1)
         bar.set_postfix(failed=summary["failed"] + summary["timeout"], ok=summary["ok"])
 
+    from bench.run.execution import unavailable_payload
+
+    for rid, spec in missing:
+        reason = summary["unavailable"][spec.data.ref]
+        record(rid, spec, unavailable_payload(spec, reason))
     try:
         if scheduler:
             _run_dask(todo, scheduler, record, plugins)
@@ -96,6 +103,24 @@ def run_specs(specs, out, jobs: int | None = None, scheduler: str | None = None,
     finally:
         bar.close()
     return summary
+
+
+def _available(todo, progress):
+    """Fetch (once each, into the user cache) the public logs the runs read by name; returns the
+    runs whose data is here, those whose log cannot be had, and why (log name -> reason)."""
+    from bench.data.registry import fetch, is_registered
+    from bench.errors import DataUnavailable
+
+    names = list(dict.fromkeys(s.data.ref for _, s in todo if s.data.kind == "log" and is_registered(s.data.ref)))
+    reasons = {}
+    for n in names:
+        try:
+            fetch(n, progress=progress, notice=True)
+        except DataUnavailable as e:
+            reasons[n] = str(e)
+    here = [(rid, s) for rid, s in todo if s.data.ref not in reasons]
+    gone = [(rid, s) for rid, s in todo if s.data.ref in reasons]
+    return here, gone, reasons
 
 
 _FRAMES: dict = {}

@@ -186,7 +186,9 @@ def _expand(path, where, suite_name, e, top_seeds, top_limit):
                 raise ConfigError(located(path, f"{where}.{key}", f"expected names or paths, got {ref!r}"))
             if kind == "scene" and not is_scene_ref(ref):
                 raise ConfigError(located(path, f"{where}.{key}", f"unknown scene {ref!r}"))
-            if kind != "scene":
+            if kind == "log" and _is_registry_log(ref, path):
+                pass  # a public log by name: fetched (or skipped, saying why) when the suite runs
+            elif kind != "scene":
                 p = Path(ref)
                 if not p.is_absolute():
                     # relative to the suite file, else to the working folder, else to a checkout's root
@@ -282,6 +284,14 @@ def _expand(path, where, suite_name, e, top_seeds, top_limit):
         k = sorted(unused)[0]
         raise ConfigError(located(path, f"{where}.params.{k}", "no estimator of this experiment has this parameter"))
     return specs
+
+
+def _is_registry_log(ref: str, suite_path: Path) -> bool:
+    """A bare name of the dataset registry (``intel``, ``fr079``) with no file of that name beside
+    the suite or in the working folder."""
+    from bench.data.registry import is_registered
+
+    return is_registered(ref) and not (suite_path.parent / ref).exists() and not Path(ref).exists()
 
 
 def _freeze(v):

@@ -53,6 +53,21 @@ class ResultStore:
                 out[p.parent.name] = "damaged"
         return out
 
+    def unavailable(self) -> set[str]:
+        """Run ids stored as skipped because their public log could not be had (tried again by the
+        next run of the suite)."""
+        from bench.run.execution import UNAVAILABLE
+
+        out = set()
+        for p in _records(self.runs) if self.runs.exists() else ():
+            try:
+                r = json.loads(p.read_text())
+            except (OSError, ValueError):
+                continue
+            if r.get("status") == "skipped" and str(r.get("error", "")).startswith(UNAVAILABLE):
+                out.add(p.parent.name)
+        return out
+
     def clean_stale(self) -> int:
         """Remove the half-written run folders of writers that no longer exist (a run killed
         between writing its files and moving them into place); returns how many."""

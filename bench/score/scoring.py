@@ -87,7 +87,8 @@ def maps(out: RunOutput) -> dict:
     if ds.has_scans:
         usable = max(float(dict(out.spec.params).get("usable_range", 0) or 0), 0.0)
         usable = usable or (min(ds.lidar.max_range, 20.0) if ds.recorded else 0.0)
-        prob = rasterise(out.final, ds.ranges, ds.lidar, ds.map_spec, usable_range=usable)
+        scans = (lambda k: (ds.scan_ranges(k), ds.scan_angles(k))) if ds.varying_geometry else None
+        prob = rasterise(out.final, ds.ranges, ds.lidar, ds.map_spec, usable_range=usable, scans=scans)
         out.artefacts["map"] = (prob, ds.map_spec)
         if ds.occ is not None:
             rec["iou"] = M.map_iou(prob, ds.occ)
