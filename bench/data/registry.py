@@ -74,12 +74,12 @@ class Registry:
 
 def registry_file() -> Path:
     """``datasets/registry.toml``: in a checkout its top-level ``datasets/``, in an installed copy
-    the copy packaged beside ``bench``."""
+    the copy packaged as ``bench/datasets/``."""
     from bench import PROJECT_ROOT
 
     here = Path(__file__).resolve().parent
     for cand in ([PROJECT_ROOT / "datasets" / "registry.toml"] if PROJECT_ROOT is not None else []) + \
-            [here.parent / "builtin" / "datasets" / "registry.toml"]:
+            [here.parent / "datasets" / "registry.toml"]:
         if cand.exists():
             return cand
     raise DatasetError(f"the dataset registry is missing from this install (looked for datasets/registry.toml beside {here})")
@@ -296,7 +296,7 @@ def _fetch_file(entry: LogEntry, role: str, progress: bool) -> tuple[Path, str]:
     except requests.HTTPError as e:
         code = e.response.status_code if e.response is not None else "?"
         raise DataUnavailable(f"{entry.name}: {url}: HTTP {code}: {_how_to_get(entry)}") from None
-    except (requests.ConnectionError, requests.Timeout, OSError) as e:
+    except (requests.RequestException, OSError) as e:  # no network, refused, cut off mid-file
         kept = f" ({part.stat().st_size} of {f.size} bytes kept; the next fetch resumes)" if part.exists() else ""
         why = type(e).__name__
         raise DataUnavailable(f"{entry.name}: cannot download {url} ({why}{kept}): no network here? {_how_to_get(entry)}") from None

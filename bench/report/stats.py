@@ -63,6 +63,8 @@ def fmt_ci(x, digits=3) -> str:
 
 def paired(df, metric, a, b, keys=("dataset", "sensor", "seed", "p_particles", "noise")):
     """Paired samples of ``metric`` for estimators a and b matched on ``keys``."""
+    if metric not in df:  # no run measured it (no relations in the frames run, say)
+        return np.zeros(0), np.zeros(0)
     keys = [k for k in keys if k in df]
     A = df[df["estimator"] == a].set_index(keys)[metric]
     B = df[df["estimator"] == b].set_index(keys)[metric]

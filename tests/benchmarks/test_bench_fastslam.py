@@ -39,16 +39,26 @@ def test_landmark_update_cost(benchmark, name):
     benchmark.pedantic(step, rounds=60, iterations=1, warmup_rounds=2)
 
 
-def _processed_scan_stepper(shared_data, log, name, warm, rng):
+def _processed_scan_stepper(shared_data, log, name, warm, rng, per_scan_angles=False):
     """A callable that steps the CARMEN log ``log`` until the filter has made one update (gated
     frames cost microseconds), after ``warm`` frames of warm-up: 30 particles, the defaults for
-    recorded data."""
+    recorded data. ``per_scan_angles``: every frame carries its beam angles (as a log whose
+    scanner changes geometry does), one array for the log's one geometry."""
     from bench.data.carmen import read_carmen
 
     ds = read_carmen(shared_data / "real" / f"{log}.raw.log.gz")
     est = ESTIMATORS.create(name, particles=30)
     est.reset(ds.setup(), rng)
     frames = iter(ds.frames())
+    if per_scan_angles:
+        angles = np.array(ds.lidar.angles, float)
+
+        def own(fs):
+            for f in fs:
+                f.angles = angles
+                yield f
+
+        frames = own(frames)
     for _, f in zip(range(warm), frames):
         est.step(f)
 
@@ -69,6 +79,16 @@ def test_real_log_cost_per_processed_scan(benchmark, shared_data, name, log):
     than wall time, as GMapping's figure is given, run with ``--benchmark-timer time.process_time``."""
     step = _processed_scan_stepper(shared_data, log, name, 600, np.random.default_rng(0))
     benchmark.group = f"real log {log}, N=30, per processed scan"
+    benchmark.pedantic(step, rounds=40, iterations=1, warmup_rounds=2)
+
+
+@pytest.mark.parametrize("per_scan", [False, True], ids=["setup-angles", "per-scan-angles"])
+def test_per_scan_geometry_costs_nothing_on_a_fixed_geometry_log(benchmark, shared_data, per_scan):
+    """Intel's processed scans with the setup's beam angles, and with each frame handing its own
+    (the same array every time): the estimator looks its geometry up by the array's identity, so
+    the two medians must agree within the machine's noise."""
+    step = _processed_scan_stepper(shared_data, "intel", "fastslam", 600, np.random.default_rng(0), per_scan)
+    benchmark.group = "real log intel, N=30: per-scan beam angles or not"
     benchmark.pedantic(step, rounds=40, iterations=1, warmup_rounds=2)
 
 
