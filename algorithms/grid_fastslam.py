@@ -131,6 +131,7 @@ class GridFastSLAM(Estimator):
         angular_update: float = -1.0  # rad of turn between updates; -1: 0.25 on recorded data, 0 in simulation
         bend: bool = True  # final trajectory between updates: the odometry bent to meet both updates (False: it jumps at the next)
         usable_range: float = -1.0  # beams beyond it are free space only; 0: the sensor's max range; -1: 15 m on recorded data, else 0
+        no_return: str = "free"  # a no-return beam in the map: "free" space up to the usable range, or "skip" it (GMapping); never a wall
         occupy_prob: float = 0.9
         free_prob: float = -1.0  # inverse sensor model of a cell a beam crosses; -1: 0.44 on recorded data, 0.35 in simulation
         resolution: float = 0.0  # 0: the setup map's resolution
@@ -145,6 +146,8 @@ class GridFastSLAM(Estimator):
                 raise ValueError(f"model must be 'field' or 'beam', got {self.model!r}")
             if not 0 <= self.resample_threshold <= 1:
                 raise ValueError("resample_threshold must be in [0, 1]")
+            if self.no_return not in ("free", "skip"):
+                raise ValueError(f"no_return must be 'free' or 'skip', got {self.no_return!r}")
             if self.proposal_draw not in ("auto", "gaussian", "mode"):
                 raise ValueError(f"proposal_draw must be 'auto', 'gaussian' or 'mode', got {self.proposal_draw!r}")
             if self.proposal_samples < 1 or self.max_beams < 1:
@@ -292,6 +295,14 @@ class GridFastSLAM(Estimator):
 
         return f
 
+    def _mapped(self, ranges):
+        """The ranges the map integrates: a no-return beam (at or above the maximum range, or below
+        the minimum) is never a wall; with ``no_return="free"`` it is free space up to the usable
+        range (the sensor saw nothing that near), with ``"skip"`` it adds nothing (GMapping)."""
+        if self.config.no_return == "free":
+            return ranges
+        return np.where(ranges >= self.max_range, -1.0, ranges)  # below min_range: skipped by the kernels
+
     def _record(self, parent, updated: bool = True):
         self.hist_poses.append(self.poses.copy())
         self.hist_parent.append(parent)
@@ -398,7 +409,7 @@ class GridFastSLAM(Estimator):
         if self.last_odom is None:  # first frame: every particle gets the same first scan, shared
             self.last_odom = odom.copy()
             self.anchor_odom = odom.copy()
-            self.maps.integrate(self.poses[:1], ranges, self.ca, self.sa, self.max_range, self.usable_range,
+            self.maps.integrate(self.poses[:1], self._mapped(ranges), self.ca, self.sa, self.max_range, self.usable_range,
                                 self.min_range, particles=np.array([0]))
             self.maps.resample(np.zeros(N, dtype=np.int64))
             self._record(np.arange(N))
@@ -461,7 +472,7 @@ class GridFastSLAM(Estimator):
         wu = weigh_and_resample(self.logw, c.resample_threshold, rng)
         w, ess = wu.w, wu.ess
         estimate = new[wu.best].copy()
-        maps.integrate(new, ranges, self.ca, self.sa, self.max_range, self.usable_range, self.min_range,
+        maps.integrate(new, self._mapped(ranges), self.ca, self.sa, self.max_range, self.usable_range, self.min_range,
                        stamp=self.travel)
         mean = w @ new[:, :2]
         spread = float(np.sqrt(np.sum(w * np.sum((new[:, :2] - mean) ** 2, axis=1))))

@@ -215,6 +215,12 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("fastslam-bench: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader of our output went away (| head): nothing more to say
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:
+            pass
+        return 0
 
 
 if __name__ == "__main__":
