@@ -1,6 +1,6 @@
 """Measure the grid FastSLAM matcher's along-track bias in simulation, where the ground truth is known.
 
-Issue 10 traces ACES's missed loop closures to trajectories that come back about 3 % short along
+ACES's missed loop closures were traced to trajectories that come back about 3 % short along
 the corridors. This reproduces the effect on scene_2 (its long corridor) with the ``sick-lms200``
 sensor and the defaults for recorded data: a single particle, the odometry exact (``--exact``) so
 that every millimetre of error is the matcher's, and the range noise on or off. It prints the mean

@@ -1,7 +1,7 @@
 """Split a run's Kuemmerle relation error on a real log into local relations and loop closures,
 and measure the trajectory's along-track scale against the relations.
 
-Issue 10 uses it to show where ACES loses GMapping's floor: the local relations (frames a few
+It shows where ACES loses GMapping's floor: the local relations (frames a few
 scans apart) against the loop closures, and a systematic along-track shrink of the estimate
 (its relative poses are about 1-2 % shorter than the ground truth's, per metre travelled)
 that odometry does not have.

@@ -113,7 +113,8 @@ def real_section(doc, df, series):
           "averaged over all relations of a run; the table gives the mean over seeds of these per-run means with a 95 % "
           "interval that stays above zero (Cox's, on the log scale), each seed's value, and the CPU time of the estimator's updates per processed scan (process CPU "
           "time, numba's threads included; a filter that gates its updates on travel processes only some scans). "
-          "The OpenSLAM GMapping row is the C++ original run on the same raw logs with 30 particles; the published "
+          "The OpenSLAM GMapping row is the C++ original (openslam_gmapping) run on the same raw logs with 30 particles, "
+          "measured on the 2-core development machine in 2026-12 and kept in bench/report/reference.toml; the published "
           "rows are from Kuemmerle et al. (2009) with 50 particles.")
     doc.table(real_table(df))
     num = 20

@@ -276,7 +276,7 @@ def real_table(df):
             })
         if ds in GMAPPING_30:
             gm = GMAPPING_30[ds]
-            rows.append({"log": ds, "run": "OpenSLAM GMapping, 30 particles (measured, issue 10)", "seeds": "",
+            rows.append({"log": ds, "run": "OpenSLAM GMapping, 30 particles (measured, C++ build, 2026-12)", "seeds": "",
                          "translation (m), mean [95 % CI]": gm["translation (m)"], "rotation (deg)": gm["rotation (deg)"],
                          "CPU per processed scan (ms)": gm["CPU per processed scan (ms)"]})
         for k, v in PUBLISHED_REAL.get(ds, {}).items():
