@@ -56,9 +56,11 @@ validation:
     anchors: warn
     unrecognized_links: warn
 
-# Pages land in one of these sections. New pages from other work go in their section:
-#   Studies:   robustness.md (fuzzing and signals), corridors.md (the corridors study)
-#   Estimators: graph-slam.md (the gtsam pose-graph estimator)
+# Pages land in one of these sections. New pages go in their section, one line each:
+#   User guide, after Estimators: graph-slam.md (the gtsam pose-graph estimator)
+#   Studies, after Real-data notes: robustness.md (fuzzing and signals), corridors.md (the corridors study)
+# A new committed report folder (reports/NAME/) is one line under "Committed reports" and one name
+# in REPORTS in docs/hooks/site.py (reports/smoke, rendered by CI, is deliberately not a page).
 nav:
   - Home: index.md
   - Getting started: getting-started.md
