@@ -186,3 +186,17 @@ def test_no_user_facing_file_names_an_issue():
             if m:
                 hits.append(f"{f.relative_to(ROOT)}:{n}: {m.group(0)!r}")
     assert not hits, "user-facing text names the project's development; say where and when it was measured instead:\n" + "\n".join(hits)
+
+
+def test_the_parameter_tables_list_every_parameter():
+    hooks = _site_hooks()
+    text = (ROOT / "docs" / "estimators.md").read_text()
+    markers = hooks.PARAMS.findall(text)
+    assert ("estimator", "fastslam") in markers
+    import algorithms
+
+    for kind, name in markers:
+        table = hooks.parameter_table(kind, name)
+        entry = (algorithms.ESTIMATORS if kind == "estimator" else algorithms.OPTIMISERS).get(name)
+        for key in entry.defaults():
+            assert f"| `{key}` |" in table, f"{name}: {key}"

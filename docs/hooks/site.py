@@ -12,9 +12,12 @@ Needs nothing beyond mkdocs itself and the installed package.
 from __future__ import annotations
 
 import argparse
+import inspect
+import re
 from pathlib import Path
 
 MARKER = "<!-- cli-reference -->"
+PARAMS = re.compile(r"<!-- parameters: (estimator|optimiser) ([\w.-]+) -->")
 ROOT = Path(__file__).resolve().parents[2]
 REPORTS = ("paper", "real", "noise")
 
@@ -76,10 +79,38 @@ def cli_reference(parser: argparse.ArgumentParser | None = None) -> str:
     return "\n".join(out)
 
 
+def _comments(cls) -> dict[str, str]:
+    """The comment after each field of a Config dataclass, read from its source."""
+    out = {}
+    try:
+        src = inspect.getsource(cls)
+    except (OSError, TypeError):
+        return out
+    for line in src.splitlines():
+        m = re.match(r"\s+(\w+)\s*:[^=]+=.*?#\s*(.*)$", line)
+        if m:
+            out[m.group(1)] = m.group(2).strip()
+    return out
+
+
+def parameter_table(kind: str, name: str) -> str:
+    """Every parameter of a registered estimator or optimiser: its default and the comment beside it
+    in the source (the reason, where the source gives one)."""
+    import algorithms
+
+    registry = algorithms.ESTIMATORS if kind == "estimator" else algorithms.OPTIMISERS
+    entry = registry.get(name)
+    notes = _comments(entry.cls.Config)
+    rows = ["| parameter | default | what, and why |", "| --- | --- | --- |"]
+    for key, value in entry.defaults().items():
+        rows.append(f"| `{key}` | `{value!r}` | {_cell(notes.get(key, ''))} |")
+    return "\n".join(rows)
+
+
 def on_page_markdown(markdown, page, config, files):
     if MARKER in markdown:
-        return markdown.replace(MARKER, cli_reference())
-    return markdown
+        markdown = markdown.replace(MARKER, cli_reference())
+    return PARAMS.sub(lambda m: parameter_table(m.group(1), m.group(2)), markdown)
 
 
 def on_files(files, config):
