@@ -60,12 +60,12 @@ SIM_FREE_PROB = 0.35
 # the plain match, the scan is fitted within loop_window cells to the cells first hit more than
 # LOOP_AGE_RANGES usable ranges of travel ago (a place the scan cannot have seen from the path
 # just driven). On ACES it closed the first loop in more seeds but lost others: seeds 0-23 gave
-# 0.077 m against 0.076 m without it, so it is an option, not a default (README)
+# 0.077 m against 0.076 m without it, so it is an option, not a default (docs/real-data.md)
 LOOP_AGE_RANGES = 2.0
 # the correlative loop search on recorded data: when the best particle's match explains under half
 # its beams by old cells, shift the scan up to 2 m and turn it up to 10 degrees over those cells
 # (Olson's correlative matching, on a hit mask) and snap every particle to a pose that explains
-# nine tenths of them, if no pose elsewhere comes close (README: measured on ACES and Intel)
+# nine tenths of them, if no pose elsewhere comes close (docs/real-data.md: measured on ACES and Intel)
 REAL_LOOP_REACH = 2.0
 # a precise sensor (range sigma under a cell): the particle keeps its matched pose and each
 # update's importance weight is tempered, since its beams' errors are far from independent

@@ -1,6 +1,6 @@
 """Scenes: an occupancy image with metric scale, a start pose, a route and point landmarks.
 
-A scene is ``scenes/<name>.toml`` (format in README.md). Any non-white pixel of the image is an
+A scene is ``scenes/<name>.toml`` (format in docs/datasets.md). Any non-white pixel of the image is an
 obstacle; the image's top row is the map's top (largest y): the grid is stored with row 0 at the
 bottom, so cell (i, j) covers ``x in [ox + j res, ox + (j+1) res)``, ``y in [oy + i res, ...)``.
 """

@@ -1,6 +1,6 @@
 """Experiment suites: scenes or logs x estimators x parameter grids x seeds, from a TOML file.
 
-A suite is ``suites/<name>.toml`` (or any path); see README.md for the format. Expansion gives
+A suite is ``suites/<name>.toml`` (or any path); see docs/reports.md for the format. Expansion gives
 one :class:`RunSpec` per run, named from its parameters (``fastslam-pso[particles=50]``).
 """
 from __future__ import annotations
