@@ -200,3 +200,15 @@ def test_the_parameter_tables_list_every_parameter():
         entry = (algorithms.ESTIMATORS if kind == "estimator" else algorithms.OPTIMISERS).get(name)
         for key in entry.defaults():
             assert f"| `{key}` |" in table, f"{name}: {key}"
+
+
+def test_every_page_that_states_a_measurement_says_where_and_how_to_rerun_it():
+    measurement = re.compile(r"\b\d+(?:\.\d+)?\s?(?:ms|s|min|m|%)(?![\w/])")
+    for page in [README, *sorted((ROOT / "docs").glob("*.md"))]:
+        text = page.read_text(encoding="utf-8")
+        if page.name in ("api.md", "cli.md") or "--8<--" in text and len(text) < 400:
+            continue  # generated, or a snippet of a top-level file
+        prose = re.sub(r"```.*?```", "", text, flags=re.S)
+        if measurement.search(prose):
+            assert re.search(r"[Mm]easured on the 2-core development machine", text), f"{page.name}: where was it measured?"
+            assert re.search(r"`(?:fastslam-bench|python -m pytest) [^`]+`", text), f"{page.name}: how is it rerun?"
