@@ -23,7 +23,7 @@ MAIN_JOB = 'python3 -m venv .venv && . .venv/bin/activate && pip install -e ".[t
 # Subcommands the README documents that land with other work; a README line that uses one is an
 # expected failure until its parser is merged. strict: once the subcommand parses, this test fails
 # and says to remove it from the set. (`data`: the registry of public logs by name.)
-PENDING_SUBCOMMANDS = {"data"}
+PENDING_SUBCOMMANDS: set = set()
 
 # README commands quick enough to run in the test suite.
 QUICK_SUBCOMMANDS = {"scenes", "sensors", "estimators"}
