@@ -88,6 +88,17 @@ def _pick(path, conns, msgtype, name, what, option):
     return hit
 
 
+def _arrival_key(conn, i):
+    """Where the i-th message of ``conn`` (in the reader's time order) lies in a ROS 1 bag's file:
+    (chunk, offset), the order it was written in; None where the reader does not say (ROS 2)."""
+    idx = getattr(getattr(conn, "owner", None), "indexes", None)
+    try:
+        e = idx[conn.id][i]
+        return (int(e.chunk_pos), int(e.offset))
+    except (TypeError, KeyError, IndexError, AttributeError):
+        return None
+
+
 def _interp_pose(ts, poses, t):
     """Poses (N, 3) at stamps ``ts`` interpolated at times ``t`` (heading unwrapped first)."""
     order = np.argsort(ts, kind="stable")
@@ -137,9 +148,14 @@ def read_rosbag(path, scan_topic: str | None = None, odom_topic: str | None = No
         geoms = []
         frame = None
         counts = {"no_return": 0, "too_close": 0, "invalid": 0}
-        for conn, _t, raw in reader.messages(connections=use):
+        seen: dict = {}
+        scan_keys, odo_keys = [], []  # where each message lies in the bag's file: the order it was recorded in
+        for pos, (conn, _t, raw) in enumerate(reader.messages(connections=use)):
             msg = reader.deserialize(raw, conn.msgtype)
+            i = seen[id(conn)] = seen.get(id(conn), -1) + 1
+            key = _arrival_key(conn, i) or (-1, pos)  # a ROS 2 bag: the reader's (timestamp) order
             if conn.msgtype == SCAN_TYPE:
+                scan_keys.append(key)
                 g = (len(msg.ranges), round(float(msg.angle_min), 9), round(float(msg.angle_increment), 12),
                      float(msg.range_min), float(msg.range_max))
                 if geom is None:
@@ -166,6 +182,7 @@ def read_rosbag(path, scan_topic: str | None = None, odom_topic: str | None = No
                 gt_p.append((msg.pose.pose.position.x, msg.pose.pose.position.y, _yaw(q)))
             elif conn.msgtype == ODOM_TYPE:
                 q = msg.pose.pose.orientation
+                odo_keys.append(key)
                 odo_t.append(_stamp(msg))
                 odo_p.append((msg.pose.pose.position.x, msg.pose.pose.position.y, _yaw(q)))
             else:
@@ -179,6 +196,17 @@ def read_rosbag(path, scan_topic: str | None = None, odom_topic: str | None = No
         reader.close()
     if not scans:
         raise DatasetError(located(path, None, "the bag holds no laser scans"))
+    arrival = True
+    if arrival:  # a ROS 1 bag: its messages in the order they were written (received), not by stamp
+        so = sorted(range(len(scans)), key=scan_keys.__getitem__)
+        scans, stamps, geoms = [scans[k] for k in so], [stamps[k] for k in so], [geoms[k] for k in so]
+        scan_keys = [scan_keys[k] for k in so]
+        oo = sorted(range(len(odo_t)), key=odo_keys.__getitem__)
+        odo_t, odo_p, odo_keys = [odo_t[k] for k in oo], [odo_p[k] for k in oo], [odo_keys[k] for k in oo]
+        import bisect
+
+        before = np.array([bisect.bisect_left(odo_keys, key) - 1 for key in scan_keys], np.int64)
+        held = [odo_p[b] if b >= 0 else None for b in before]
     t = np.array(stamps, float)
     n, amin, ainc, rmin, rmax = geom
     index, distinct = scan_geometries(geoms)
@@ -207,6 +235,19 @@ def read_rosbag(path, scan_topic: str | None = None, odom_topic: str | None = No
         odom = np.array([h if h is not None else first for h in held], float)
     elif odom_at in ("interpolate", "latest"):
         odom = _interp_pose(ot, op, t)
+        if arrival and odo_t and len(odo_t) > 1:
+            # between the two odometry messages received around the scan whose stamps bracket it, as
+            # the CARMEN reader takes a laser line's: a stamp that jumps back (a clock set back on
+            # the logging host) does not mix odometry from before and after the jump
+            from bench.data.carmen import _odometry_at
+
+            # ... and where no such pair brackets it, the odometry last received before it (what a
+            # CARMEN logger writes into the laser line), not an interpolation across the jump
+            odo = np.column_stack([np.array(odo_t, float), np.array(odo_p, float)])
+            first = next((h for h in held if h is not None), odo_p[0])
+            latest = np.array([h if h is not None else first for h in held], float)
+            odom = _odometry_at(latest, t, odo, before)
+            odom[:, 2] = wrap_angle(odom[:, 2])
     else:
         raise DatasetError(f"odom_at {odom_at!r}: choose interpolate or latest")
     # the laser's mounting on the base (tf_static base -> laser frame)

@@ -38,14 +38,31 @@ def test_aces_bag_reads_as_the_carmen_log_does(aces_pair):
     assert b.recorded and b.meta["pose_frame"] == "base"  # identity mounting on /tf_static
     # odometry: both readers take it at each scan's stamp, between the odometry messages around it
     np.testing.assert_allclose(b.odom, c.odom, rtol=0, atol=1e-9)
-    # the CARMEN laser line itself carries the last odometry message the logger received, which on
-    # 136 scans is stamped after the scan; the bag, ordered by stamp, gives the one before it
+    # the CARMEN laser line itself carries the last odometry message the logger received; the bag,
+    # read in the order it was written (not by stamp: on 136 scans that gave another message), gives
+    # the same message on every scan
     line = read_carmen(SHARED / "real" / "aces.raw.log.gz", odom_at="line")
     latest = read_rosbag(bag, odom_at="latest")
     same = np.abs(latest.odom[:, :2] - line.odom[:, :2]).max(axis=1) < 1e-6
-    assert (~same).sum() == 136  # 1.8 % of the scans
+    assert same.all()
     d = np.hypot(*(line.odom[:, :2] - c.odom[:, :2]).T)  # the line's pose is stale by up to 0.38 m
     assert np.median(d) < 0.05 and 0.3 < d.max() < 0.4
+
+
+def test_the_intel_bag_reads_in_recording_order_as_its_carmen_log(shared_data):
+    """Intel's stamps go back 631 times (a clock set back on the logging host). Sorted by stamp,
+    2591 of its scans came in another order than the log's and their odometry, interpolated across
+    the jumps, was off by up to 0.47 m on 388; read in the order the bag was written, it is the log."""
+    from bench.data.carmen import read_carmen
+
+    b = read_rosbag(shared_data / "real" / "intel.bag")
+    c = read_carmen(shared_data / "real" / "intel.raw.log.gz")
+    np.testing.assert_array_equal(b.t, c.t)
+    assert (np.diff(b.t) < 0).sum() == 631
+    np.testing.assert_allclose(b.odom, c.odom, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(b.relations, c.relations)
+    both = (b.ranges < b.lidar.max_range) & (c.ranges < c.lidar.max_range)
+    assert np.abs(b.ranges - c.ranges)[both].max() < 1e-5 and b.no_return_count() == c.no_return_count() == 68313
 
 
 @pytest.mark.slow
@@ -59,7 +76,9 @@ def test_ros2_copies_of_the_aces_bag_read_the_same(aces_pair, tmp_path, storage)
     r2 = read_rosbag(dst, relations=bag.with_suffix(".relations"))
     np.testing.assert_array_equal(r2.t, b.t)
     np.testing.assert_array_equal(r2.ranges, b.ranges)
-    np.testing.assert_array_equal(r2.odom, b.odom)
+    # the ROS 2 copy is read in stamp order, the ROS 1 bag in the order it was written: the same
+    # here but for two odometry messages of equal stamp, which leaves a last-bit difference
+    np.testing.assert_allclose(r2.odom, b.odom, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(r2.relations, b.relations)
     db = next(dst.glob("*.db3" if storage == "sqlite3" else "*.mcap"))
     np.testing.assert_array_equal(read_rosbag(db, relations=None).ranges, b.ranges)  # the storage file works too
