@@ -13,10 +13,12 @@ __version__ = "0.1.0"
 
 #: The folder holding the ``bench`` and ``algorithms`` packages: a checkout's root, or site-packages.
 PACKAGES_ROOT = Path(__file__).resolve().parents[1]
-#: The built-in scenes and suites, shipped inside the package (so an installed copy has them).
-BUILTIN = Path(__file__).resolve().parent / "builtin"
 #: The source checkout when running from one (reports/, datasets/ beside the packages), else None.
 PROJECT_ROOT = PACKAGES_ROOT if (PACKAGES_ROOT / "pyproject.toml").exists() else None
+#: The built-in scene files: the checkout's top-level scenes/, which a wheel carries as bench/scenes/.
+SCENES = PROJECT_ROOT / "scenes" if PROJECT_ROOT is not None else Path(__file__).resolve().parent / "scenes"
+#: The built-in suites, shipped inside the package.
+SUITES = Path(__file__).resolve().parent / "suites"
 
 
 def user_cache() -> Path:

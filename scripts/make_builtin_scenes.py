@@ -1,4 +1,4 @@
-"""Regenerate the built-in scene files under bench/builtin/scenes/ (run once; the outputs are committed).
+"""Regenerate the built-in scene files under scenes/ (run once; the outputs are committed).
 
 - scene_1, scene_2: the reference code's maps and control sequences
   (../shared/data/reference-scenes), at 0.1 m per pixel;
@@ -71,8 +71,8 @@ def fmt_list(rows, per_line=6):
 def write_reference(ref_dir: Path, key: str, name: str, title: str, description: str, n_landmarks: int):
     data = json.loads((ref_dir / "reference-scenes.json").read_text())
     sc = data["scenes"][key]
-    shutil.copyfile(ref_dir / sc["map"], ROOT / "bench" / "builtin" / "scenes" / f"{name}.png")
-    occ = read_occupancy_image(ROOT / "bench" / "builtin" / "scenes" / f"{name}.png")
+    shutil.copyfile(ref_dir / sc["map"], ROOT / "scenes" / f"{name}.png")
+    occ = read_occupancy_image(ROOT / "scenes" / f"{name}.png")
     x, y, deg = sc["R_init"]
     controls = [[f * RES, t] for f, t in sc["controls_forward_px_turn_deg"]]
     ctl = np.array(controls, float)
@@ -100,7 +100,7 @@ dt = 0.1
 controls = {fmt_list(controls, 8)}
 '''
     text = text.replace("alphas = (", "alphas = [").replace(")\n\n[sensor]", "]\n\n[sensor]")
-    (ROOT / "bench" / "builtin" / "scenes" / f"{name}.toml").write_text(text)
+    (ROOT / "scenes" / f"{name}.toml").write_text(text)
 
 
 def write_scene3():
@@ -121,8 +121,8 @@ def write_scene3():
         box(cx - 0.3, cy - 0.3, cx + 0.3, cy + 0.3)  # pillars off the corridor centre line
     box(18.5, 9.0, 19.5, 10.0)  # a notch on the block
     box(5.5, 15.0, 6.5, 16.0)
-    im.save(ROOT / "bench" / "builtin" / "scenes" / "scene_3.png")
-    occ = read_occupancy_image(ROOT / "bench" / "builtin" / "scenes" / "scene_3.png")
+    im.save(ROOT / "scenes" / "scene_3.png")
+    occ = read_occupancy_image(ROOT / "scenes" / "scene_3.png")
     from bench.data.scene import waypoint_controls
 
     wps = [[21.5, 3.5], [21.5, 21.5], [3.5, 21.5], [3.5, 3.5], [6.0, 3.5]]
@@ -152,7 +152,7 @@ max_turn = 15.0   # degrees per step
 tolerance = 0.3   # metres
 waypoints = {fmt_list(wps)}
 '''
-    (ROOT / "bench" / "builtin" / "scenes" / "scene_3.toml").write_text(text)
+    (ROOT / "scenes" / "scene_3.toml").write_text(text)
 
 
 def write_pythonrobotics():
@@ -183,16 +183,16 @@ dt = 0.1
 # 1 m/s and 0.1 rad/s for 0.1 s: 0.1 m forward and 0.01 rad (0.5729578 deg) per step, 500 steps
 controls = [
 ''' + "".join("    [0.1, 0.5729577951308232],\n" for _ in range(500)) + "]\n"
-    (ROOT / "bench" / "builtin" / "scenes" / "pythonrobotics.toml").write_text(text)
+    (ROOT / "scenes" / "pythonrobotics.toml").write_text(text)
 
 
 if __name__ == "__main__":
     ref = Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT.parent / "shared" / "data" / "reference-scenes"
-    (ROOT / "bench" / "builtin" / "scenes").mkdir(exist_ok=True)
+    (ROOT / "scenes").mkdir(exist_ok=True)
     write_reference(ref, "scene-1", "scene_1", "Scene 1: small scale, distinct obstacles",
                     "The paper's small-scale scene (20 m x 10 m) with walls and distinct obstacles, from the reference code's scene1.png.", 16)
     write_reference(ref, "scene-2", "scene_2", "Scene 2: large scale, long corridor",
                     "The paper's large-scale scene (53.3 m x 20 m) with a long corridor, from the reference code's scene2.png.", 24)
     write_scene3()
     write_pythonrobotics()
-    print("wrote", sorted(p.name for p in (ROOT / "bench" / "builtin" / "scenes").iterdir()))
+    print("wrote", sorted(p.name for p in (ROOT / "scenes").iterdir()))

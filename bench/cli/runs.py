@@ -349,7 +349,7 @@ def add_parsers(sub):
     sp.set_defaults(func=cmd_slam)
 
     sp = sub.add_parser("run", help="run a suite (default: paper) in parallel and render its report")
-    sp.add_argument("suite", nargs="?", default="paper", help="suite name (bench/builtin/suites/NAME.toml) or path")
+    sp.add_argument("suite", nargs="?", default="paper", help="suite name (bench/suites/NAME.toml) or path")
     sp.add_argument("--jobs", "-j", type=int, help="parallel processes (default: all cores)")
     sp.add_argument("--scheduler", help="dask.distributed scheduler address (tcp://host:8786)")
     sp.add_argument("-o", "--output", help="results folder (default results/SUITE)")

@@ -15,7 +15,7 @@ import numpy as np
 
 from algorithms.types import MapSpec, wrap_angle
 
-from bench import BUILTIN
+from bench import SCENES
 from bench.errors import SceneError, located, read_toml, resolve_named_toml
 
 SCENE_KEYS = {"title", "description", "image", "size", "resolution", "origin", "start", "landmarks",
@@ -29,7 +29,7 @@ DEFAULT_ALPHAS = (0.005, 0.005, 0.01, 0.01)
 
 
 def scenes_dir() -> Path:
-    return Path(os.environ.get("FASTSLAM_BENCH_SCENES", BUILTIN / "scenes"))
+    return Path(os.environ.get("FASTSLAM_BENCH_SCENES", SCENES))
 
 
 @dataclass

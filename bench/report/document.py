@@ -126,7 +126,7 @@ def real_section(doc, df, series):
 # ----------------------------------------------------------------------------- main
 def _suite_heading(df) -> tuple[str | None, str]:
     """Title and description of the suite the runs came from, when it is one suite with a file
-    under bench/builtin/suites/ (so a re-rendered report keeps the heading ``fastslam-bench run`` gave it)."""
+    under bench/suites/ (so a re-rendered report keeps the heading ``fastslam-bench run`` gave it)."""
     names = set(df["suite"].dropna().astype(str)) if "suite" in df else set()
     if len(names) != 1:
         return None, ""

@@ -8,13 +8,15 @@ import hashlib
 import sys
 from pathlib import Path
 
-from bench import PACKAGES_ROOT
+from bench import PACKAGES_ROOT, SCENES
 from bench.errors import ConfigError
 
 
-# the code and data that decide a run's result, relative to the installed packages' folder (a
-# checkout's root or site-packages): its hash is part of every run id
-_CODE_FILES = ("algorithms", "bench/data", "bench/run", "bench/score", "bench/schema.py", "bench/builtin/scenes")
+# the code that decides a run's result, relative to the installed packages' folder (a checkout's
+# root or site-packages), and the built-in scene files (bench.SCENES: a checkout's top-level scenes/,
+# an install's bench/scenes/, hashed under the name scenes/<file> in both): their hash is part of
+# every run id
+_CODE_FILES = ("algorithms", "bench/data", "bench/run", "bench/score", "bench/schema.py")
 
 
 @functools.lru_cache(maxsize=1)
@@ -48,7 +50,7 @@ def git_commit() -> str | None:
         if head.returncode != 0:
             return None
         dirty = subprocess.run(["git", "-C", str(PROJECT_ROOT), "status", "--porcelain", "--untracked-files=no", "--",
-                                *_CODE_FILES], capture_output=True, text=True, timeout=10)
+                                *_CODE_FILES, "scenes"], capture_output=True, text=True, timeout=10)
     except (OSError, subprocess.SubprocessError):
         return None
     return head.stdout.strip() + ("+dirty" if dirty.returncode == 0 and dirty.stdout.strip() else "")
@@ -63,12 +65,11 @@ def code_version(plugins: tuple = ()) -> str:
         if f is not None and f.is_file():
             h.update(b"plugin:" + f.name.encode())
             h.update(f.read_bytes())
-    for rel in _CODE_FILES:
-        p = PACKAGES_ROOT / rel
-        files = sorted(p.rglob("*")) if p.is_dir() else [p]
+    for path, label in [(PACKAGES_ROOT / rel, rel) for rel in _CODE_FILES] + [(SCENES, "scenes")]:
+        files = sorted(path.rglob("*")) if path.is_dir() else [path]
         for f in files:
             if f.is_file() and f.suffix in (".py", ".toml", ".png") and "__pycache__" not in f.parts:
-                h.update(str(f.relative_to(PACKAGES_ROOT)).encode())
+                h.update(str(Path(label) / f.relative_to(path)).encode())
                 h.update(f.read_bytes())
     return h.hexdigest()[:12]
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from algorithms import ESTIMATORS, RegistryError, instance_name
 
-from bench import BUILTIN, PROJECT_ROOT
+from bench import PROJECT_ROOT, SUITES
 from bench.errors import ConfigError, located, read_toml, resolve_named_toml
 from bench.data.scene import is_scene_ref
 from bench.data.sensors import NoiseModel
@@ -37,7 +37,7 @@ def default_keys() -> set[str]:
 
 
 def suites_dir() -> Path:
-    return Path(os.environ.get("FASTSLAM_BENCH_SUITES", BUILTIN / "suites"))
+    return Path(os.environ.get("FASTSLAM_BENCH_SUITES", SUITES))
 
 
 @dataclass(frozen=True)

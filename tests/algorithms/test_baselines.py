@@ -109,7 +109,7 @@ waypoints = [[21.5, 3.5], [21.5, 21.5]]
 @pytest.fixture(scope="module")
 def small_step_scene(tmp_path_factory):
     d = tmp_path_factory.mktemp("small")
-    (d / "scene_3.png").write_bytes((ROOT / "bench" / "builtin" / "scenes" / "scene_3.png").read_bytes())
+    (d / "scene_3.png").write_bytes((ROOT / "scenes" / "scene_3.png").read_bytes())
     (d / "small.toml").write_text(SMALL_STEPS)
     return d / "small.toml"
 

@@ -104,8 +104,8 @@ def test_builtin_scenes_all_load():
 
 
 def test_scene_path_works_like_a_name(tmp_path, capsys):
-    shutil.copy(ROOT / "bench" / "builtin" / "scenes" / "scene_1.toml", tmp_path / "mine.toml")
-    shutil.copy(ROOT / "bench" / "builtin" / "scenes" / "scene_1.png", tmp_path / "scene_1.png")
+    shutil.copy(ROOT / "scenes" / "scene_1.toml", tmp_path / "mine.toml")
+    shutil.copy(ROOT / "scenes" / "scene_1.png", tmp_path / "scene_1.png")
     rc, out, _ = run_cli(capsys, "info", tmp_path / "mine.toml", "--json")
     assert rc == 0 and '"frames": 279' in out
 
@@ -139,7 +139,7 @@ def test_an_output_path_that_is_a_file_is_refused_before_any_work(tmp_path, caps
 def test_a_picture_or_a_folder_where_a_dataset_or_suite_is_expected(tmp_path, capsys, what):
     if what == "png":
         bad = tmp_path / "picture.png"
-        shutil.copy(ROOT / "bench" / "builtin" / "scenes" / "scene_1.png", bad)
+        shutil.copy(ROOT / "scenes" / "scene_1.png", bad)
     else:
         bad = tmp_path / "a_folder"
         bad.mkdir()

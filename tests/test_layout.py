@@ -1,0 +1,45 @@
+"""The checkout's layout and what the wheel is built from: the packages pyproject.toml lists, the
+top-level scenes/ mapped into the package, and a code version that does not depend on where the
+scene files sit (a checkout's scenes/ or an install's bench/scenes/)."""
+import shutil
+import tomllib
+
+from conftest import ROOT
+
+
+def _setuptools():
+    return tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+
+
+def test_every_package_folder_is_listed_for_the_wheel():
+    # the packages are listed by hand (a find would not see scenes/ as bench.scenes): a new
+    # sub-package left out of the list would be missing from the wheel
+    listed = set(_setuptools()["packages"])
+    found = {".".join(p.parent.relative_to(ROOT).parts) for top in ("algorithms", "bench")
+             for p in (ROOT / top).rglob("*.py") if "__pycache__" not in p.parts}
+    assert found <= listed, f"not listed in pyproject.toml: {sorted(found - listed)}"
+    assert listed - found == {"bench.scenes", "bench.suites"}  # the two data-only packages
+
+
+def test_the_top_level_scenes_folder_is_the_packaged_one():
+    import bench
+
+    st = _setuptools()
+    assert st["package-dir"] == {"bench.scenes": "scenes"}
+    assert bench.SCENES == ROOT / "scenes" and bench.SUITES == ROOT / "bench" / "suites"
+    names = {p.name for p in bench.SCENES.iterdir()}
+    assert {"scene_1.toml", "scene_1.png", "scene_3.png", "pythonrobotics.toml"} <= names
+    patterns = st["package-data"]["bench.scenes"]
+    assert all(any(p.endswith(pat.lstrip("*")) for pat in patterns) for p in names)  # all of them ship
+    assert not (ROOT / "bench" / "builtin").exists()
+
+
+def test_code_version_names_scenes_the_same_from_any_folder(tmp_path, monkeypatch):
+    import bench.run.plugins as plugins
+
+    before = plugins.code_version()
+    shutil.copytree(ROOT / "scenes", tmp_path / "scenes")
+    monkeypatch.setattr(plugins, "SCENES", tmp_path / "scenes")  # as an installed copy sees them
+    assert plugins.code_version() == before
+    (tmp_path / "scenes" / "scene_1.toml").write_text((ROOT / "scenes" / "scene_1.toml").read_text() + "\n")
+    assert plugins.code_version() != before  # a scene file is part of the code version
