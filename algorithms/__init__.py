@@ -5,6 +5,10 @@
     est.reset(setup, np.random.default_rng(0))
     for frame in frames:
         pose = est.step(frame)
+
+Importing the package registers every estimator and optimiser with its ``Config`` (so they can be
+listed and configured) and loads only numpy: the numba kernels (``algorithms.kernels``, compiled
+into their source-keyed cache), scipy, filterpy and kiss-icp load in an estimator's ``reset()``.
 """
 import os as _os
 

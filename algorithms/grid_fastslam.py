@@ -28,11 +28,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .base import Estimator, MapEstimate, ancestral_path, bend_between_updates, optimiser_move, weigh_and_resample
-from .kernels import scoring as sc
-from .kernels.motion import sample_motion
 from .registry import ESTIMATORS, OPTIMISERS
-from .tilemaps import TiledMaps
 from .types import Frame, Setup
+
+# The numba kernels (.kernels, .tilemaps) are imported where they are used, from reset() on:
+# importing this module, to list the estimator or check its parameters, loads no kernels.
 
 
 # defaults on recorded data (Setup.recorded), where scans come at the sensor's rate and the robot
@@ -157,13 +157,19 @@ class GridFastSLAM(Estimator):
                 raise ValueError("need loop_reach >= 0 (or -1: from the data kind), loop_turn >= 0 and loop_hit > 0")
             if not 0 < self.loop_accept <= 1 or not 0 <= self.loop_gain < self.loop_accept:
                 raise ValueError("need 0 < loop_accept <= 1 and 0 <= loop_gain < loop_accept")
-            if self.loop_window > sc.MAX_WINDOW:
-                raise ValueError(f"loop_window must be at most {sc.MAX_WINDOW} cells, got {self.loop_window}")
+            if self.loop_window > 0:  # (so the default, off, loads no kernels)
+                from .kernels.scoring import MAX_WINDOW
+
+                if self.loop_window > MAX_WINDOW:
+                    raise ValueError(f"loop_window must be at most {MAX_WINDOW} cells, got {self.loop_window}")
             if not 0.5 < self.occupy_prob < 1 or not (0 < self.free_prob < 0.5 or self.free_prob == -1):
                 raise ValueError("need 0.5 < occupy_prob < 1 and 0 < free_prob < 0.5 (or -1: from the data kind)")
 
     # ------------------------------------------------------------------ setup
     def reset(self, setup: Setup, rng: np.random.Generator) -> None:
+        from .kernels import scoring as sc
+        from .tilemaps import TiledMaps
+
         c = self.config
         if setup.lidar is None:
             raise ValueError("grid FastSLAM needs LiDAR scans")
@@ -277,6 +283,8 @@ class GridFastSLAM(Estimator):
 
     # ------------------------------------------------------------------ helpers
     def _fitness(self, ranges):
+        from .kernels import scoring as sc
+
         use_sum = self.config.fitness == "sum"
         maps = self.maps
 
@@ -307,6 +315,7 @@ class GridFastSLAM(Estimator):
         from scipy import ndimage
 
         from .kernels import loopsearch as ls
+        from .kernels import scoring as sc
 
         c = self.config
         mp = self.mp
@@ -382,6 +391,9 @@ class GridFastSLAM(Estimator):
 
     # ------------------------------------------------------------------ step
     def step(self, frame: Frame) -> np.ndarray:
+        from .kernels import scoring as sc
+        from .kernels.motion import sample_motion
+
         c = self.config
         N = c.particles
         ranges = np.ascontiguousarray(frame.ranges, dtype=float)

@@ -15,8 +15,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .base import Estimator, MapEstimate, ancestral_path, optimiser_move, weigh_and_resample
-from .kernels.landmarks import score_landmark_poses, update_landmarks
-from .kernels.motion import sample_motion
 from .registry import ESTIMATORS, OPTIMISERS
 from .types import Frame, Setup
 
@@ -49,6 +47,8 @@ class LandmarkFastSLAM(Estimator):
                 raise ValueError("fitness must be 'sum' or 'loglik'")
 
     def reset(self, setup: Setup, rng: np.random.Generator) -> None:
+        from . import kernels  # noqa: F401  (loaded here, not in the first timed step; importing this module loads none)
+
         c = self.config
         if setup.landmark_sensor is None:
             raise ValueError("landmark FastSLAM needs landmark sightings")
@@ -84,6 +84,8 @@ class LandmarkFastSLAM(Estimator):
         return np.zeros((0, 3)) if s is None else np.ascontiguousarray(s, dtype=float)
 
     def _fitness(self, sight):
+        from .kernels.landmarks import score_landmark_poses
+
         use_sum = self.config.fitness == "sum"
 
         def f(poses, owners=None):
@@ -95,6 +97,9 @@ class LandmarkFastSLAM(Estimator):
         return f
 
     def step(self, frame: Frame) -> np.ndarray:
+        from .kernels.landmarks import update_landmarks
+        from .kernels.motion import sample_motion
+
         c = self.config
         N = c.particles
         odom = np.asarray(frame.odom, float)

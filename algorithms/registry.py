@@ -18,7 +18,6 @@ from __future__ import annotations
 import dataclasses
 import typing
 from dataclasses import dataclass, field
-from importlib.metadata import entry_points
 
 
 class RegistryError(ValueError):
@@ -172,6 +171,14 @@ class Registry:
             obj = ep.load()
             if callable(obj) and not isinstance(obj, type):
                 obj()
+
+
+def entry_points(group: str):
+    """``importlib.metadata.entry_points(group=...)``, imported on first use: a command that lists no
+    estimators does not pay for it."""
+    from importlib.metadata import entry_points as _entry_points
+
+    return _entry_points(group=group)
 
 
 ESTIMATORS = Registry("estimator", "fastslam_bench.estimators")

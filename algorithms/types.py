@@ -9,6 +9,7 @@ and wrapped to (-pi, pi]. A LiDAR range equal to (or above) the sensor's ``max_r
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -16,6 +17,9 @@ import numpy as np
 
 def wrap_angle(a):
     """Wrap angles to (-pi, pi]."""
+    if isinstance(a, float):  # one number: the same arithmetic without numpy's 0-d array overhead (~30x faster)
+        w = (float(a) + math.pi) % (2.0 * math.pi) - math.pi  # float % is numpy's mod: fmod, then the sign fix
+        return math.pi if w == -math.pi else w
     a = np.asarray(a, dtype=float)
     w = np.mod(a + np.pi, 2.0 * np.pi) - np.pi
     w = np.where(w == -np.pi, np.pi, w)

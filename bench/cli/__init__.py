@@ -1,5 +1,7 @@
 """The ``fastslam-bench`` command line. Every user-facing error becomes one line on stderr and a
-non-zero exit status; ``FASTSLAM_BENCH_DEBUG=1`` shows tracebacks."""
+non-zero exit status; ``FASTSLAM_BENCH_DEBUG=1`` shows tracebacks. A command imports what it needs
+when it runs, so ``--help``, ``scenes`` and ``estimators`` answer at once (no numba, scipy, pandas,
+matplotlib, filterpy, ...: tests/run/test_cli_imports.py)."""
 from __future__ import annotations
 
 import argparse
@@ -7,10 +9,6 @@ import json
 import os
 import sys
 from pathlib import Path
-
-from tabulate import tabulate
-
-from algorithms.registry import RegistryError
 
 from bench.errors import BenchError, check_writable
 
@@ -22,6 +20,8 @@ def _print_table(rows: list[dict], as_json: bool, keys=None):
     if not rows:
         print("(none)")
         return
+    from tabulate import tabulate
+
     keys = keys or list(rows[0])
     print(tabulate([[r.get(k, "") for k in keys] for r in rows], headers=keys))
 
@@ -73,6 +73,8 @@ def cmd_info(args):
     if args.json:
         print(json.dumps(s, indent=2, default=str))
     else:
+        from tabulate import tabulate
+
         print(tabulate([[k, v] for k, v in s.items()], tablefmt="plain"))
 
 
@@ -202,6 +204,8 @@ _EXTRA_PARSERS = [_extra]
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    from algorithms.registry import RegistryError  # after parsing: --help loads no estimator
+
     try:
         rc = args.func(args)
         return int(rc or 0)

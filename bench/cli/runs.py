@@ -1,13 +1,12 @@
-"""CLI commands for estimators, single runs, suites and evaluation (registered into bench.cli)."""
+"""CLI commands for estimators, single runs, suites and evaluation (registered into bench.cli).
+Libraries are imported inside the commands that use them, so that building the parser (which every
+command does, ``--help`` included) loads none of them (tests/run/test_cli_imports.py)."""
 from __future__ import annotations
 
 import json
 import math
 import sys
 from pathlib import Path
-
-import numpy as np
-from tabulate import tabulate
 
 from bench.errors import BenchError, ConfigError, check_writable
 from bench.schema import header
@@ -161,6 +160,8 @@ def cmd_slam(args):
     if args.json:
         print(json.dumps({k: v for k, v in rec.items()}, indent=2, default=str))
     else:
+        from tabulate import tabulate
+
         rows = [[header(k), f"{rec[k]:.4g}" if isinstance(rec.get(k), float) else rec.get(k)] for k in SLAM_PRINTS
                 if rec.get(k) is not None and not (isinstance(rec.get(k), float) and math.isnan(rec[k]))]
         print(tabulate([["run", rec["run"]], ["dataset", rec["dataset"]], ["frames", rec.get("frames")],
@@ -258,10 +259,14 @@ def _print_summary(df):
     if ok.empty or not cols:
         return
     g = ok.groupby(["dataset", "run"])[cols].mean().reset_index()
+    from tabulate import tabulate
+
     print(tabulate(g, headers="keys", showindex=False, floatfmt=".4g"))
 
 
 def _associate(t_ref, t_est, max_diff):
+    import numpy as np
+
     if len(t_ref) == len(t_est) and np.allclose(t_ref, t_est, atol=max_diff):
         return np.arange(len(t_ref)), np.arange(len(t_est))
     from bench.data.formats import nearest_stamps
@@ -272,6 +277,9 @@ def _associate(t_ref, t_est, max_diff):
 
 
 def cmd_evaluate(args):
+    import numpy as np
+    from tabulate import tabulate
+
     from bench.score import metrics as M
     from bench.data.formats import read_map, read_tum
 

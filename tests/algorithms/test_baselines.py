@@ -5,7 +5,8 @@ import pytest
 from scipy.stats import chi2
 
 from algorithms import ESTIMATORS
-from algorithms.baselines import GrowingEKF, _H, _hx, _residual
+from algorithms.baselines import _H, _hx, _residual
+from algorithms.ekf import GrowingEKF
 from algorithms.rasterise import rasterise
 from bench.data.scene import load_scene
 from bench.data.simulate import simulate

@@ -1,0 +1,71 @@
+"""The commands that only describe (``--help``, ``scenes``, ``estimators``) answer at once: they load
+none of the heavy libraries, which the commands that run something import when they need them.
+Checked by what a fresh interpreter holds in ``sys.modules`` after the command, not by its time."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+from conftest import ROOT
+
+HEAVY = ("numba", "scipy", "filterpy", "pandas", "matplotlib", "kiss_icp", "dask", "distributed", "rosbags", "evo",
+         "algorithms.kernels")
+
+PROBE = """
+import contextlib, io, json, sys
+from bench.cli import main
+out = io.StringIO()
+with contextlib.redirect_stdout(out):
+    try:
+        rc = main(sys.argv[1:])
+    except SystemExit as e:  # --help exits
+        rc = e.code
+heavy = json.loads(HEAVY)
+print(json.dumps({"rc": rc, "out": out.getvalue(), "loaded": sorted(m for m in heavy if m in sys.modules)}))
+"""
+
+
+def _run(*argv, extra=()):
+    code = f"HEAVY = {json.dumps(json.dumps(HEAVY + tuple(extra)))}\n" + PROBE
+    p = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert p.returncode == 0, p.stderr
+    return json.loads(p.stdout)
+
+
+@pytest.mark.parametrize("argv", [("--help",), ("run", "--help"), ("scenes",), ("scenes", "--json"), ("estimators",),
+                                  ("estimators", "-v"), ("estimators", "--json")])
+def test_describing_commands_load_no_heavy_library(argv):
+    r = _run(*argv)
+    assert r["rc"] == 0
+    assert r["loaded"] == [], f"fastslam-bench {' '.join(argv)} imported {r['loaded']}"
+    assert r["out"].strip()  # and still said something
+
+
+def test_help_loads_not_even_numpy_or_the_estimators():
+    r = _run("--help", extra=("numpy", "algorithms", "tabulate"))
+    assert r["loaded"] == [] and "fastslam-bench" in r["out"]
+
+
+def test_the_listing_still_has_every_estimator_and_its_parameters():
+    from algorithms import ESTIMATORS, OPTIMISERS
+
+    rows = json.loads(_run("estimators", "--json")["out"])
+    listed = {(r["kind"], r["name"]): r for r in rows}
+    for kind, reg in (("estimator", ESTIMATORS), ("optimiser", OPTIMISERS)):
+        for e in reg.entries():
+            r = listed[(kind, e.name)]
+            assert set(r["params"]) == set(e.defaults()) and r["description"] == e.description
+    assert set(listed[("estimator", "fastslam-pso")]["needs"]) == {"scan", "odometry"}
+    assert listed[("estimator", "fastslam-pso")]["params"]["optimiser"] == "pso"
+
+
+def test_a_run_command_still_loads_the_kernels():
+    # the probe can see a kernel load: a one-frame run imports them (so the check above is not vacuous)
+    code = ("import sys, io, contextlib, tempfile\nfrom bench.cli import main\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n"
+            "    rc = main(['slam', 'scene_1', '-e', 'fastslam', '-p', 'particles=2', '--max-frames', '2', '-o', tempfile.mkdtemp()])\n"
+            "print(rc, 'numba' in sys.modules, 'algorithms.kernels' in sys.modules)")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=600)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.split()[-3:] == ["0", "True", "True"]
