@@ -52,10 +52,15 @@ def test_the_listing_still_has_every_estimator_and_its_parameters():
 
     rows = json.loads(_run("estimators", "--json")["out"])
     listed = {(r["kind"], r["name"]): r for r in rows}
-    for kind, reg in (("estimator", ESTIMATORS), ("optimiser", OPTIMISERS)):
-        for e in reg.entries():
-            r = listed[(kind, e.name)]
-            assert set(r["params"]) == set(e.defaults()) and r["description"] == e.description
+    # every registered name, as a fresh interpreter's registries hold them (this session's tests add plugins)
+    code = "import json, algorithms as a; print(json.dumps([a.ESTIMATORS.names(), a.OPTIMISERS.names()]))"
+    est, opt = json.loads(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
+                                         check=True).stdout)
+    assert sorted(listed) == sorted([("estimator", n) for n in est] + [("optimiser", n) for n in opt])
+    assert {"fastslam", "fastslam-pso", "fastslam-de", "ekf-slam", "kiss-icp", "odometry"} <= set(est)
+    for (kind, name), r in listed.items():
+        e = (ESTIMATORS if kind == "estimator" else OPTIMISERS).get(name)
+        assert set(r["params"]) == set(e.defaults()) and r["description"] == e.description
     assert set(listed[("estimator", "fastslam-pso")]["needs"]) == {"scan", "odometry"}
     assert listed[("estimator", "fastslam-pso")]["params"]["optimiser"] == "pso"
 
