@@ -29,20 +29,31 @@ def located(path, field: str | None, message: str) -> str:
     return f"{where}: {message}"
 
 
+def not_utf8(data: bytes, start: int, what: str) -> str:
+    """The one message of the harness's decoding rule (text files are UTF-8): which byte of the
+    line ``data`` is not (``start``: its offset in ``data``)."""
+    col = start - (data.rfind(b"\n", 0, start) + 1) + 1
+    return f"not a text file (byte 0x{data[start]:02x} at column {col} is not UTF-8): expected a {what}"
+
+
 def read_text(path, what: str, error: type = BenchError) -> str:
     """The text of ``path``; a one-line ``error`` naming it when it is missing, a folder, unreadable
-    or not text (a PNG given where a suite or a log is expected)."""
+    or not text (a PNG given where a suite or a log is expected). Text is UTF-8 (the one decoding
+    rule of every reader; ``bench.data.safe_io.text_lines`` reads line by line by the same rule)."""
     p = Path(path)
     if not p.exists():
         raise error(located(p, None, f"{what} not found"))
     if p.is_dir():
         raise error(located(p, None, f"is a folder, expected a {what}"))
     try:
-        return p.read_text(encoding="utf-8")
-    except UnicodeDecodeError as e:
-        raise error(located(p, None, f"not a text file (byte {e.start} is not UTF-8): expected a {what}")) from None
+        data = p.read_bytes()
     except OSError as e:
         raise error(located(p, None, f"cannot read the {what}: {e.strerror or e}")) from None
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = data.count(b"\n", 0, e.start) + 1
+        raise error(located(f"{p}:{line}", None, not_utf8(data, e.start, what))) from None
 
 
 def read_toml(path, what: str, error: type = BenchError) -> dict:

@@ -137,6 +137,17 @@ SLAM_PRINTS = ("ate_rmse", "ate_se2_rmse", "ate_max", "final_error", "odom_final
 
 
 def cmd_slam(args):
+    from bench.run.signals import exit_code, handling
+
+    try:
+        with handling():  # SIGINT and SIGTERM: exit 130 / 143 with nothing half-written
+            return _slam(args)
+    except KeyboardInterrupt as e:
+        print(f"fastslam-bench: interrupted ({e or 'SIGINT'}): no run was recorded", file=sys.stderr)
+        return exit_code(e)
+
+
+def _slam(args):
     from bench.run import ResultStore, execute
 
     plugins = _plugins(args)
@@ -154,10 +165,18 @@ def cmd_slam(args):
     rec = payload["record"]
     store = ResultStore(out)
     from bench.run import code_version
+    from bench.run.signals import critical
 
     cv = code_version(plugins)
     rid = spec.run_id(cv)
-    store.write(rid, spec, payload, code=cv)
+    try:
+        with critical():
+            store.write(rid, spec, payload, code=cv)
+            if "final" in payload:  # the picture too, before a signal is taken: the run folder is whole
+                png = _run_picture(out / "runs" / rid / "map.png", spec, ds, payload, rec)
+    except KeyboardInterrupt:
+        store.remove_own_temporary()
+        raise
     if args.json:
         print(json.dumps({k: v for k, v in rec.items()}, indent=2, default=str))
     else:
@@ -166,10 +185,8 @@ def cmd_slam(args):
         print(tabulate([["run", rec["run"]], ["dataset", rec["dataset"]], ["frames", rec.get("frames")],
                         ["status", rec["status"]]] + rows, tablefmt="plain"))
         print(f"artefacts: {out / 'runs' / rid}")
-    if "final" in payload:
-        png = _run_picture(out / "runs" / rid / "map.png", spec, ds, payload, rec)
-        if not args.json:
-            print(f"map: {png}")
+    if "final" in payload and not args.json:
+        print(f"map: {png}")
     if rec["status"] == "failed":
         print(f"fastslam-bench: error: run failed: {rec['error']}", file=sys.stderr)
         return 1
@@ -225,13 +242,17 @@ def cmd_run(args):
     unique, dup = unique_specs(specs, plugins)
     print(f"suite {suite.name}: {len(unique)} runs" + (f" ({dup} duplicate{'s' if dup != 1 else ''} merged)" if dup else "") + f" -> {out}",
           file=sys.stderr)
+    from bench.run.signals import exit_code, handling
+
     try:
-        summary = run_specs(unique, out, jobs=args.jobs, scheduler=args.scheduler, progress=not args.quiet, plugins=plugins,
-                            retry_failed=args.retry_failed)
-    except KeyboardInterrupt:
+        with handling():  # SIGINT and SIGTERM: the workers are stopped, finished runs kept, exit 130 / 143
+            summary = run_specs(unique, out, jobs=args.jobs, scheduler=args.scheduler, progress=not args.quiet,
+                                plugins=plugins, retry_failed=args.retry_failed)
+    except KeyboardInterrupt as e:
         done = len(list((out / "runs").glob("*/record.json"))) if (out / "runs").exists() else 0
-        print(f"fastslam-bench: interrupted; {done} finished runs are kept in {out}: run again to resume", file=sys.stderr)
-        return 130
+        print(f"fastslam-bench: interrupted ({e or 'SIGINT'}); {done} finished runs are kept in {out}: run again to resume",
+              file=sys.stderr)
+        return exit_code(e)
     already = f"{summary['skipped_done']} already done"
     if summary["failed_done"]:
         already += f" ({summary['failed_done']} of them failed or timed out: --retry-failed runs them again)"

@@ -25,6 +25,7 @@ import numpy as np
 from algorithms.types import LidarSpec, MapSpec, wrap_angle
 
 from bench.data.dataset import Dataset
+from bench.data.safe_io import MAX_COORD_M, MAX_TIME_S, check_values, map_spec_around, text_lines
 from bench.errors import DatasetError, located
 
 LOG_SUFFIXES = (".log", ".clf", ".carmen")
@@ -39,12 +40,6 @@ def is_log(path) -> bool:
 
 
 LASER_TAGS = ("FLASER", "ROBOTLASER1", "RAWLASER1", "RAWLASER2", "RAWLASER3", "RAWLASER4")
-
-
-def _open_text(path: Path):
-    if path.suffix == ".gz":
-        return gzip.open(path, "rt", encoding="ascii", errors="replace")
-    return open(path, "rt", encoding="ascii", errors="replace")
 
 
 def _floats(path, lineno, tag, field, tokens):
@@ -87,9 +82,7 @@ def read_carmen(path, resolution: float = 0.05, max_range: float | None = None, 
     geom = None
     last_odom = None
     try:
-        fh = _open_text(path)
-        lines = enumerate(fh, 1)
-        for lineno, line in lines:
+        for lineno, line in text_lines(path, "CARMEN log"):
             tok = line.split()
             if not tok or tok[0].startswith("#"):
                 continue
@@ -102,6 +95,8 @@ def read_carmen(path, resolution: float = 0.05, max_range: float | None = None, 
                 continue
             if tag not in LASER_TAGS:
                 continue
+            if len(tok) < 2:
+                raise DatasetError(located(f"{path}:{lineno}", tag, "no fields after the tag"))
             if tag == "FLASER":
                 n = _count(path, lineno, tag, "num_readings", tok[1])
                 need = n + 11
@@ -167,13 +162,15 @@ def read_carmen(path, resolution: float = 0.05, max_range: float | None = None, 
     lidar = LidarSpec(angles=angles, max_range=mr, min_range=0.0, range_sigma=0.01)
     odom = np.array(odom, float)
     tt = np.array(t, float)
+    check_values(path, "laser timestamps", tt, MAX_TIME_S, "s")  # bounded before any arithmetic on them
+    check_values(path, "laser line poses", odom[:, :2], MAX_COORD_M)
+    if odo_lines:
+        check_values(path, "ODOM timestamps", np.array(odo_lines, float)[:, 0], MAX_TIME_S, "s")
+        check_values(path, "ODOM x y", np.array(odo_lines, float)[:, 1:3], MAX_COORD_M)
     if odom_at == "interpolate" and len(odo_lines) > 1:
         odom = _odometry_at(odom, tt, np.array(odo_lines, float), np.array(odo_before, np.int64))
     odom[:, 2] = wrap_angle(odom[:, 2])  # (-pi, pi], as algorithms.types promises
-    lo = odom[:, :2].min(axis=0) - map_margin
-    hi = odom[:, :2].max(axis=0) + map_margin
-    shape = (int(math.ceil((hi[1] - lo[1]) / resolution)), int(math.ceil((hi[0] - lo[0]) / resolution)))
-    spec = MapSpec(resolution, (float(lo[0]), float(lo[1])), shape)
+    spec = map_spec_around(path, odom[:, :2], map_margin, resolution)
     rel = None
     rel_path = None
     if relations == "auto":
@@ -220,18 +217,20 @@ def read_relations(path) -> np.ndarray:
     if not path.exists():
         raise DatasetError(located(path, None, "relations file not found"))
     rows = []
-    with open(path) as fh:
-        for lineno, line in enumerate(fh, 1):
-            tok = line.split()
-            if not tok or tok[0].startswith("#"):
-                continue
-            if len(tok) != 8:
-                raise DatasetError(located(f"{path}:{lineno}", "relation", f"expected 8 fields (t1 t2 x y z roll pitch yaw), got {len(tok)}"))
-            v = _floats(path, lineno, "relation", "t1 t2 x y z roll pitch yaw", tok)
-            rows.append((v[0], v[1], v[2], v[3], v[7]))
+    for lineno, line in text_lines(path, "relations file"):
+        tok = line.split()
+        if not tok or tok[0].startswith("#"):
+            continue
+        if len(tok) != 8:
+            raise DatasetError(located(f"{path}:{lineno}", "relation", f"expected 8 fields (t1 t2 x y z roll pitch yaw), got {len(tok)}"))
+        v = _floats(path, lineno, "relation", "t1 t2 x y z roll pitch yaw", tok)
+        rows.append((v[0], v[1], v[2], v[3], v[7]))
     if not rows:
         raise DatasetError(located(path, None, "no relations in file"))
-    return np.array(rows, float)
+    rows = np.array(rows, float)
+    check_values(path, "relation t1 t2", rows[:, :2], MAX_TIME_S, "s")
+    check_values(path, "relation x y", rows[:, 2:4], MAX_COORD_M)
+    return rows
 
 
 RELATION_STAMP_TOLERANCE = 1e-4  # s: relation files often print fewer decimals than the log

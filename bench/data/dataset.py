@@ -35,6 +35,7 @@ import numpy as np
 
 from algorithms.types import Frame, LandmarkSensorSpec, LidarSpec, MapSpec, Setup
 
+from bench.data.safe_io import check_bounds, check_map_spec
 from bench.errors import DatasetError, located
 
 FORMAT = "fastslam-bench-dataset"
@@ -128,6 +129,7 @@ class Dataset:
                 raise DatasetError(located(where, "sight_ptr", "inconsistent with sightings"))
             if self.sightings.ndim != 2 or self.sightings.shape[1] != 3 or not np.isfinite(self.sightings).all():
                 raise DatasetError(located(where, "sightings", "expected finite rows of (id, range, bearing)"))
+        check_bounds(self)  # finite, bounded stamps, poses, sensor and map (bench.data.safe_io)
 
     # ------------------------------------------------------------------ frames
     def frame(self, k: int) -> Frame:
@@ -256,7 +258,7 @@ class Dataset:
         if not path.exists():
             raise DatasetError(located(path, None, "dataset file not found"))
         try:
-            with np.load(path, allow_pickle=False) as z:
+            with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as z:  # closed on any error
                 files = set(z.files)
                 if "format" not in files or str(z["format"]) != FORMAT:
                     raise DatasetError(located(path, "format", f"not a fastslam-bench dataset (expected format {FORMAT!r})"))
@@ -273,7 +275,9 @@ class Dataset:
         for req in ("t", "odom", "gt", "map_spec"):
             if req not in a:
                 raise DatasetError(located(path, req, "missing array"))
-        m = a["map_spec"]
+        _check_arrays(path, a, meta)
+        m = a["map_spec"].astype(float)
+        check_map_spec(path, m[0], m[1:3], (m[3], m[4]))  # before the int() of a huge or NaN count
         spec = MapSpec(float(m[0]), (float(m[1]), float(m[2])), (int(m[3]), int(m[4])))
         lidar = None
         if "ranges" in a:
@@ -293,3 +297,26 @@ class Dataset:
             landmark_sensor=ls, occ=a.get("occ"), alphas=tuple(a.get("alphas", (0.005, 0.005, 0.01, 0.01))),
             relations=a.get("relations"), meta=meta, source=str(path),
         )
+
+
+# the fixed sizes of a stored dataset's small arrays, and which arrays are one row per frame
+_SIZES = {"map_spec": 5, "lidar": 3, "landmark_sensor": 4, "alphas": 4}
+
+
+def _check_arrays(path, a: dict, meta):
+    """Refuse in one line a stored dataset whose arrays are not numbers of the documented shapes
+    (a damaged or hand-made file), before anything is built from them."""
+    if not isinstance(meta, dict):
+        raise DatasetError(located(path, "meta", f"expected a JSON object, got {type(meta).__name__}"))
+    for k, v in a.items():
+        if v.dtype.kind not in "biuf":
+            raise DatasetError(located(path, k, f"expected numbers, got an array of dtype {v.dtype}"))
+        if k in _SIZES and v.shape != (_SIZES[k],):
+            raise DatasetError(located(path, k, f"expected {_SIZES[k]} numbers, got shape {v.shape}"))
+        if k in ("t", "angles", "sight_ptr") and v.ndim != 1:
+            raise DatasetError(located(path, k, f"expected a 1-D array, got shape {v.shape}"))
+        if k == "sight_ptr" and v.dtype.kind not in "iu":
+            raise DatasetError(located(path, k, f"expected integer indices, got dtype {v.dtype}"))
+        if k in ("map_spec", "lidar", "landmark_sensor", "alphas", "angles", "sightings") \
+                and not np.isfinite(v.astype(float)).all():
+            raise DatasetError(located(path, k, "values must be finite"))

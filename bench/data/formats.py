@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -70,6 +71,10 @@ def read_tum(path) -> tuple[np.ndarray, np.ndarray]:
     if not rows:
         raise DatasetError(located(path, None, "no poses in trajectory file"))
     a = np.array(rows)
+    from bench.data.safe_io import MAX_COORD_M, MAX_TIME_S, check_values
+
+    check_values(path, "TUM t", a[:, 0], MAX_TIME_S, "s")
+    check_values(path, "TUM x y", a[:, 1:3], MAX_COORD_M)
     qx, qy, qz, qw = a[:, 4], a[:, 5], a[:, 6], a[:, 7]
     yaw = yaw_of_quaternion(qx, qy, qz, qw)
     return a[:, 0], np.column_stack([a[:, 1], a[:, 2], yaw])
@@ -104,7 +109,7 @@ def read_map(yaml_path) -> tuple[np.ndarray, MapSpec]:
     if not yaml_path.exists():
         raise DatasetError(located(yaml_path, None, "map file not found"))
     meta = {}
-    for lineno, line in enumerate(yaml_path.read_text().splitlines(), 1):
+    for lineno, line in enumerate(read_text(yaml_path, "map file (YAML)", DatasetError).splitlines(), 1):
         if ":" in line and not line.strip().startswith("#"):
             k, _, v = line.partition(":")
             meta[k.strip()] = v.strip()
@@ -114,17 +119,30 @@ def read_map(yaml_path) -> tuple[np.ndarray, MapSpec]:
     try:
         res = float(meta["resolution"])
         origin = [float(v) for v in meta["origin"].strip("[]").split(",")]
+        negate = int(meta.get("negate", "0"))
     except ValueError:
-        raise DatasetError(located(yaml_path, "resolution/origin", "not numbers")) from None
+        raise DatasetError(located(yaml_path, "resolution/origin/negate", "not numbers")) from None
+    if len(origin) < 2:
+        raise DatasetError(located(yaml_path, "origin", f"expected [x, y, yaw], got {meta['origin'][:60]!r}"))
+    from bench.data.safe_io import MAX_MAP_CELLS, check_map_spec, short
+
+    check_map_spec(yaml_path, res, origin[:2], (1, 1))
     pgm = yaml_path.parent / meta["image"]
     from PIL import Image
 
     try:
-        with Image.open(pgm) as im:
-            img = np.asarray(im.convert("L"), dtype=float)[::-1]
-    except Exception as e:
-        raise DatasetError(located(pgm, None, f"cannot read map image: {e}")) from None
-    if int(meta.get("negate", "0")) == 1:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", Image.DecompressionBombWarning)  # a bound, not a warning
+            with Image.open(pgm) as im:
+                if im.width * im.height > MAX_MAP_CELLS:
+                    raise DatasetError(located(pgm, None, f"map image of {im.width} x {im.height} pixels is over the bound "
+                                                          f"of {MAX_MAP_CELLS:,} cells"))
+                img = np.asarray(im.convert("L"), dtype=float)[::-1]
+    except DatasetError:
+        raise
+    except Exception as e:  # noqa: BLE001 - Pillow raises many types on a damaged image
+        raise DatasetError(located(pgm, None, f"cannot read map image: {short(e, 120)}")) from None
+    if negate == 1:
         img = 255 - img
     prob = 1.0 - img / 254.0
     prob[img == 205] = np.nan

@@ -32,6 +32,7 @@ class Reader:
     kind: str = "log"  # "log" (a recording) or "file" (a stored Dataset)
     folder: bool = False  # the format can be a folder (a ROS 2 bag)
     noun: str = "file"  # what a message calls one: "log file", "bag"
+    parser_errors: bool = False  # it parses through a third-party library: what that raises means a damaged file
 
 
 READERS: list[Reader] = []
@@ -80,7 +81,11 @@ def read(path, resolution: float = 0.05, **options):
     r = reader_for(path)
     if r is None:
         raise DatasetError(f"{path}: cannot tell the format: expected a scene .toml or one of: {formats()}")
-    return r.read(Path(str(path)), resolution=resolution, **check_options(path, r, options))
+    from bench.data.safe_io import read_errors
+
+    opts = check_options(path, r, options)
+    with read_errors(path, r.noun, parser_errors=r.parser_errors):  # decompression and library errors: one line
+        return r.read(Path(str(path)), resolution=resolution, **opts)
 
 
 _LOADED = False
@@ -106,6 +111,6 @@ def _builtin():
                path_options=("relations",), noun="log file"),
         Reader("rosbag", f"a ROS bag ({', '.join(BAG_SUFFIXES)} or a ROS 2 bag folder)", is_bag, read_rosbag,
                options=("scan_topic", "odom_topic", "gt", "relations"), path_options=("gt", "relations"), folder=True,
-               noun="bag"),
+               noun="bag", parser_errors=True),
     ]
     READERS[:0] = [b for b in builtin if not any(r.name == b.name for r in READERS)]

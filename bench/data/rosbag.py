@@ -34,6 +34,7 @@ import numpy as np
 from algorithms.types import LidarSpec, MapSpec, se2_between, se2_compose, wrap_angle
 
 from bench.data.dataset import Dataset
+from bench.data.safe_io import MAX_COORD_M, MAX_TIME_S, check_values, map_spec_around, read_errors
 from bench.errors import DatasetError, located
 from bench.data.formats import nearest_stamps, yaw_of_quaternion
 
@@ -109,17 +110,14 @@ def read_rosbag(path, scan_topic: str | None = None, odom_topic: str | None = No
         from rosbags.highlevel import AnyReader
     except ImportError:  # pragma: no cover - rosbags is a dependency
         raise DatasetError(located(path, None, "reading ROS bags needs the 'rosbags' package (pip install rosbags)")) from None
-    from rosbags.highlevel.anyreader import AnyReaderError
 
     path = Path(path)
     if not path.exists():
         raise DatasetError(located(path, None, "bag not found"))
     root = _bag_root(path)
-    try:
+    with read_errors(path, "bag", parser_errors=True):  # the rest of the read is wrapped by bench.data.readers.read
         reader = AnyReader([root])
         reader.open()
-    except (AnyReaderError, OSError, ValueError, KeyError) as e:
-        raise DatasetError(located(path, None, f"cannot read the bag ({type(e).__name__}: {e})")) from None
     try:
         conns = list(reader.connections)
         scan_c = _pick(path, conns, SCAN_TYPE, scan_topic, "laser scan", "--scan-topic")
@@ -146,7 +144,8 @@ def read_rosbag(path, scan_topic: str | None = None, odom_topic: str | None = No
                 elif g[:3] != geom[:3]:
                     raise DatasetError(located(path, conn.topic, f"scan geometry changes at scan {len(scans)} "
                                                                  f"({g[0]} beams from {g[1]} rad after {geom[0]} from {geom[1]})"))
-                r = np.asarray(msg.ranges, dtype=float)
+                with np.errstate(invalid="ignore"):  # a signalling NaN (a damaged float32) is still NaN: counted below
+                    r = np.asarray(msg.ranges, dtype=float)
                 rmin, rmax = g[3], g[4]
                 nan = np.isnan(r)
                 far = ~nan & (r > rmax)  # +inf included
@@ -179,6 +178,7 @@ def read_rosbag(path, scan_topic: str | None = None, odom_topic: str | None = No
     if not scans:
         raise DatasetError(located(path, None, "the bag holds no laser scans"))
     t = np.array(stamps, float)
+    check_values(path, "scan stamps", t, MAX_TIME_S, "s")
     ranges = np.array(scans, float)
     n, amin, ainc, rmin, rmax = geom
     angles = amin + np.arange(n) * ainc
@@ -197,6 +197,8 @@ def read_rosbag(path, scan_topic: str | None = None, odom_topic: str | None = No
         ot = np.array([x[0] for x in chain], float)
         op = np.array([x[3:6] for x in chain], float)
         odom_source = f"/tf ({chain[0][1]} -> {base})"
+    check_values(path, f"odometry ({odom_source}) t", ot, MAX_TIME_S, "s")  # bounded before interpolating
+    check_values(path, f"odometry ({odom_source}) x y", op[:, :2], MAX_COORD_M)
     if odom_at == "latest" and odo_t:
         first = next((h for h in held if h is not None), op[0])
         odom = np.array([h if h is not None else first for h in held], float)
@@ -215,10 +217,7 @@ def read_rosbag(path, scan_topic: str | None = None, odom_topic: str | None = No
         else:
             angles = angles + myaw
     lidar = LidarSpec(angles=angles, max_range=float(rmax), min_range=float(rmin), range_sigma=0.01)
-    lo = odom[:, :2].min(axis=0) - map_margin
-    hi = odom[:, :2].max(axis=0) + map_margin
-    shape = (int(math.ceil((hi[1] - lo[1]) / resolution)), int(math.ceil((hi[0] - lo[0]) / resolution)))
-    spec = MapSpec(resolution, (float(lo[0]), float(lo[1])), shape)
+    spec = map_spec_around(path, odom[:, :2], map_margin, resolution)
     from bench.data.carmen import read_relations, relations_to_frames
 
     rel, rel_path = None, None
@@ -353,25 +352,21 @@ def read_bag_trajectory(path, frame: str = "map", base: str | None = None) -> tu
     ``map -> base`` directly; or, when there is no such transform, the ``/ground_truth`` topic.
     Returns (t (N,), poses (N, 3))."""
     from rosbags.highlevel import AnyReader
-    from rosbags.highlevel.anyreader import AnyReaderError
 
     path = Path(path)
     if not path.exists():
         raise DatasetError(located(path, None, "bag not found"))
     tf, gt_t, gt_p = [], [], []
-    try:
-        with AnyReader([_bag_root(path)]) as reader:
-            use = [c for c in reader.connections if (c.msgtype == TF_TYPE and not c.topic.endswith("tf_static"))
-                   or (c.topic == GT_TOPIC and c.msgtype == ODOM_TYPE)]
-            for conn, _t, raw in reader.messages(connections=use):
-                msg = reader.deserialize(raw, conn.msgtype)
-                if conn.msgtype == ODOM_TYPE:
-                    gt_t.append(_stamp(msg))
-                    gt_p.append((msg.pose.pose.position.x, msg.pose.pose.position.y, _yaw(msg.pose.pose.orientation)))
-                    continue
-                tf.extend(_transforms(msg))
-    except (AnyReaderError, OSError, ValueError, KeyError) as e:
-        raise DatasetError(located(path, None, f"cannot read the bag ({type(e).__name__}: {e})")) from None
+    with read_errors(path, "bag", parser_errors=True), AnyReader([_bag_root(path)]) as reader:
+        use = [c for c in reader.connections if (c.msgtype == TF_TYPE and not c.topic.endswith("tf_static"))
+               or (c.topic == GT_TOPIC and c.msgtype == ODOM_TYPE)]
+        for conn, _t, raw in reader.messages(connections=use):
+            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.msgtype == ODOM_TYPE:
+                gt_t.append(_stamp(msg))
+                gt_p.append((msg.pose.pose.position.x, msg.pose.pose.position.y, _yaw(msg.pose.pose.orientation)))
+                continue
+            tf.extend(_transforms(msg))
     direct = [x for x in tf if x[1] == frame and (base is None or x[2] == base) and x[2] != "odom"]
     corr = [x for x in tf if x[1] == frame and x[2] == "odom"]
     odo = [x for x in tf if x[1] == "odom" and (base is None or x[2] == base)]

@@ -26,6 +26,7 @@ SENSOR_KEYS = {"default", "landmark_range", "landmark_fov", "landmark_range_sigm
                "landmark_bearing_sigma"}
 
 DEFAULT_ALPHAS = (0.005, 0.005, 0.01, 0.01)
+MAX_SCENE_NUMBER = 1.0e6  # every number of a scene file (metres, radians, steps): bench.data.safe_io's bound
 
 
 def scenes_dir() -> Path:
@@ -106,11 +107,13 @@ def is_scene_ref(name_or_path) -> bool:
 
 def _num_list(path, key, v, n=None, positive=False):
     if not isinstance(v, (list, tuple)) or not all(isinstance(a, (int, float)) and not isinstance(a, bool) for a in v):
-        raise SceneError(located(path, key, f"expected a list of numbers, got {v!r}"))
+        raise SceneError(located(path, key, f"expected a list of numbers, got {str(v)[:60]}"))
     if n is not None and len(v) != n:
         raise SceneError(located(path, key, f"expected {n} numbers, got {len(v)}"))
     if not all(math.isfinite(a) for a in v):
         raise SceneError(located(path, key, "numbers must be finite"))
+    if not all(abs(a) <= MAX_SCENE_NUMBER for a in v):
+        raise SceneError(located(path, key, f"numbers must be within +-{MAX_SCENE_NUMBER:g}"))
     if positive and not all(a > 0 for a in v):
         raise SceneError(located(path, key, "numbers must be positive"))
     return [float(a) for a in v]
@@ -118,7 +121,9 @@ def _num_list(path, key, v, n=None, positive=False):
 
 def _number(path, key, v, positive=False, minimum=None):
     if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
-        raise SceneError(located(path, key, f"expected a number, got {v!r}"))
+        raise SceneError(located(path, key, f"expected a number, got {str(v)[:40]}"))
+    if abs(v) > MAX_SCENE_NUMBER:
+        raise SceneError(located(path, key, f"must be within +-{MAX_SCENE_NUMBER:g}, got {v:g}"))
     if positive and v <= 0:
         raise SceneError(located(path, key, f"must be positive, got {v}"))
     if minimum is not None and v < minimum:

@@ -1,6 +1,7 @@
 """Figures drawn with matplotlib (Agg backend: no display needed)."""
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import matplotlib
@@ -100,6 +101,8 @@ def plot_run_map(path, prob, spec, traj, gt=None, odom=None, landmarks=None, tit
     ax.set_title(title, fontsize=9)
     fig.tight_layout()
     path = Path(path)
-    fig.savefig(path, dpi=130)
+    tmp = Path(path).with_name(f".{Path(path).stem}.tmp{Path(path).suffix}")  # moved into place whole
+    fig.savefig(tmp, dpi=130)
+    os.replace(tmp, path)
     plt.close(fig)
     return path

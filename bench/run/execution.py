@@ -112,14 +112,7 @@ def execute(spec, threads: int | None = None, plugins: tuple = (), dataset=None)
     for p in plugins:
         load_plugin(p)
     warm_up([spec])
-    rec = {
-        "suite": spec.suite, "experiment": spec.experiment, "run": spec.name, "estimator": spec.estimator,
-        "params": json.dumps(dict(spec.params), default=str), "dataset": spec.data.label, "dataset_kind": spec.data.kind,
-        "sensor": spec.data.sensor, "noise": spec.data.noise, "odom_noise": spec.data.odom_noise, "seed": spec.seed,
-        "status": "ok", "error": "",
-    }
-    for k, v in spec.params:
-        rec[f"p_{k}"] = v
+    rec = base_record(spec)
     payload = {"record": rec}
     t_start = time.perf_counter()
     memory = RunPeakMemory()
@@ -138,6 +131,27 @@ def execute(spec, threads: int | None = None, plugins: tuple = (), dataset=None)
     if peak is not None:
         rec["run_peak_mb"] = peak
     return payload
+
+
+def failed_payload(spec, error: str) -> dict:
+    """The payload of a run that failed outside ``execute`` (its worker process died)."""
+    rec = base_record(spec)
+    rec["status"] = "failed"
+    rec["error"] = error
+    return {"record": rec}
+
+
+def base_record(spec) -> dict:
+    """A run's record before it runs: its names, parameters and dataset; status ok."""
+    rec = {
+        "suite": spec.suite, "experiment": spec.experiment, "run": spec.name, "estimator": spec.estimator,
+        "params": json.dumps(dict(spec.params), default=str), "dataset": spec.data.label, "dataset_kind": spec.data.kind,
+        "sensor": spec.data.sensor, "noise": spec.data.noise, "odom_noise": spec.data.odom_noise, "seed": spec.seed,
+        "status": "ok", "error": "",
+    }
+    for k, v in spec.params:
+        rec[f"p_{k}"] = v
+    return rec
 
 
 def _execute(spec, rec, payload, t_start, dataset, memory):

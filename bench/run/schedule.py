@@ -10,6 +10,7 @@ import sys
 from bench.errors import BenchError, ConfigError
 from bench.run.execution import execute
 from bench.run.plugins import code_version, load_plugin
+from bench.run.signals import critical
 from bench.run.store import ResultStore
 
 
@@ -79,7 +80,8 @@ def run_specs(specs, out, jobs: int | None = None, scheduler: str | None = None,
                mininterval=0.5 if tty else 10.0)
 
     def record(rid, spec, payload):
-        store.write(rid, spec, payload, code=cv)
+        with critical():  # a finished run is stored whole even when a signal comes now
+            store.write(rid, spec, payload, code=cv)
         st = payload["record"]["status"]
         summary[st] = summary.get(st, 0) + 1
         bar.update(1)
@@ -93,6 +95,9 @@ def run_specs(specs, out, jobs: int | None = None, scheduler: str | None = None,
                 record(rid, spec, execute(spec, plugins=plugins))
         else:
             _run_pool(todo, jobs, record, plugins)
+    except KeyboardInterrupt:
+        store.remove_own_temporary()  # a run being stored when the signal came: nothing half-written stays
+        raise
     finally:
         bar.close()
     return summary
@@ -125,22 +130,109 @@ def _cost(spec) -> float:
     return frames * max(particles, 1.0)
 
 
-def _run_pool(todo, jobs, record, plugins):
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+def _worker_main(conn, threads, plugins):
+    """A pool worker: runs the specs it is sent, one at a time, and sends back their payloads.
+    SIGINT is the main process's to handle (it stops the workers itself)."""
+    import signal
 
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _init_worker(threads, plugins)
+    while True:
+        try:
+            job = conn.recv()
+        except (EOFError, OSError):
+            return
+        if job is None:
+            return
+        rid, spec = job
+        conn.send((rid, execute(spec, None, tuple(plugins))))
+
+
+def _died(code) -> str:
+    """How a worker process ended, as a failed run's error says it."""
+    import signal
+
+    if code is not None and code < 0:
+        return f"worker died (signal {-code}{', ' + signal.Signals(-code).name if -code in signal.Signals._value2member_map_ else ''})"
+    return f"worker died (exit code {code})"
+
+
+def _run_pool(todo, jobs, record, plugins):
+    """Run ``todo`` over ``jobs`` worker processes (spawned), one run per worker at a time, longest
+    first. A worker that dies (the OOM killer, ``kill -9``) fails only its own run ("worker died
+    (signal 9)") and is replaced. On any exit (SIGINT, SIGTERM, an error) the workers are killed
+    before this returns, so nothing keeps computing."""
+    import multiprocessing as mp
+    from multiprocessing.connection import wait
+
+    from bench.run.execution import failed_payload
+
+    ctx = mp.get_context("spawn")
     threads = max(1, (os.cpu_count() or 1) // jobs)
-    ex = ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"), initializer=_init_worker,
-                             initargs=(threads, tuple(plugins)))
+    queue = list(todo)
+    queue.reverse()  # pop() from the end: longest first
+    workers = {}  # conn -> [process, (rid, spec) or None]
+
+    def start():
+        parent, child = ctx.Pipe()
+        proc = ctx.Process(target=_worker_main, args=(child, threads, tuple(plugins)), daemon=True)
+        proc.start()
+        child.close()
+        workers[parent] = [proc, None]
+        return parent
+
+    def feed(conn):
+        job = queue.pop() if queue else None
+        try:
+            conn.send(job)
+        except OSError:  # the worker died between two runs: its job goes back, a new worker takes it
+            proc = workers.pop(conn)[0]
+            proc.join(1)
+            conn.close()
+            if job is not None:
+                queue.append(job)
+                feed(start())
+            return
+        workers[conn][1] = job
+
     try:
-        futs = {ex.submit(execute, spec, None, tuple(plugins)): (rid, spec) for rid, spec in todo}
-        for f in as_completed(futs):
-            rid, spec = futs[f]
-            record(rid, spec, f.result())
-    except BaseException:
-        ex.shutdown(wait=False, cancel_futures=True)
-        raise
-    ex.shutdown()
+        for _ in range(min(jobs, len(queue))):
+            feed(start())
+        while any(w[1] is not None for w in workers.values()):
+            busy = {c: w for c, w in workers.items() if w[1] is not None}
+            sentinels = {w[0].sentinel: c for c, w in busy.items()}
+            for ready in wait(list(busy) + list(sentinels)):
+                conn = sentinels.get(ready, ready)
+                if conn not in workers or workers[conn][1] is None:
+                    continue
+                proc, job = workers[conn]
+                try:
+                    rid, payload = conn.recv() if conn.poll() else (None, None)
+                except Exception:  # noqa: BLE001 - a worker that died while sending
+                    rid, payload = None, None
+                if payload is None:  # the worker died during the run
+                    proc.join(5)
+                    del workers[conn]
+                    conn.close()
+                    record(job[0], job[1], failed_payload(job[1], _died(proc.exitcode)))
+                    if queue:
+                        feed(start())
+                    continue
+                workers[conn][1] = None
+                record(rid, job[1], payload)
+                feed(conn)
+    finally:
+        _stop(workers)
+
+
+def _stop(workers):
+    """Kill the worker processes and reap them (a second at most)."""
+    for proc, _ in workers.values():
+        if proc.is_alive():
+            proc.kill()
+    for conn, (proc, _) in workers.items():
+        proc.join(1)
+        conn.close()
 
 
 def _run_dask(todo, address, record, plugins):

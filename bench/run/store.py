@@ -67,6 +67,14 @@ class ResultStore:
                 n += 1
         return n
 
+    def remove_own_temporary(self) -> int:
+        """Remove this process's half-written run folders (on an interruption); returns how many."""
+        n = 0
+        for tmp in self.runs.glob(f".tmp-*-{os.getpid()}") if self.runs.exists() else ():
+            shutil.rmtree(tmp, ignore_errors=True)
+            n += 1
+        return n
+
     def write(self, run_id: str, spec, payload: dict, code: str | None = None):
         from bench.data.formats import write_map, write_tum
 
