@@ -16,6 +16,7 @@ import; ``load_plugins()`` imports them.
 from __future__ import annotations
 
 import dataclasses
+import math
 import typing
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
@@ -74,9 +75,19 @@ class Entry:
 
 def _coerce(owner, key, value, hint):
     """Turn CLI strings into the declared parameter type (int, float, bool, str, tuple of floats)."""
-    if not isinstance(value, str) or hint is None:
+    if hint is None:
         return value
     origin = typing.get_origin(hint)
+    if not isinstance(value, str):  # a suite's TOML value: of the declared type, or refused in one line
+        number = isinstance(value, (int, float)) and not isinstance(value, bool)
+        ok = {bool: isinstance(value, bool), int: number and float(value) == int(value) if number and math.isfinite(value) else False,
+              float: number, str: False}.get(hint, True)
+        if origin is tuple:
+            ok = isinstance(value, (list, tuple)) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+        if not ok:
+            raise RegistryError(f"{owner}: parameter {key!r} expects {getattr(hint, '__name__', hint)}, "
+                                f"got {str(value)[:40]!r}")
+        return int(value) if hint is int else value
     try:
         if hint is bool:
             if value.lower() in ("1", "true", "yes", "on"):

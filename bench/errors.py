@@ -25,8 +25,15 @@ def located(path, field: str | None, message: str) -> str:
     """Format ``path: field: message`` (the one-line error shape used everywhere)."""
     where = str(path)
     if field:
-        where += f": {field}"
-    return f"{where}: {message}"
+        where += f": {one_line(field, 60)}"
+    return f"{where}: {one_line(message, 220)}"
+
+
+def one_line(text, limit: int) -> str:
+    """``text`` on one line (line breaks written as \\n) and at most ``limit`` characters: what a
+    file holds (a key, a value) is quoted in errors this way, however long or odd it is."""
+    s = str(text).replace("\r", "\\r").replace("\n", "\\n")
+    return s if len(s) <= limit else s[: limit - 3] + "..."
 
 
 def not_utf8(data: bytes, start: int, what: str) -> str:

@@ -40,12 +40,19 @@ def main(argv=None) -> int:
     if unknown:
         ap.error(f"unknown families {unknown} (known: {', '.join(fams)})")
     last = [0.0]
+    started = {}
+    partial = {}
 
     def progress(name, i, tally):
+        started.setdefault(name, time.monotonic())
+        partial[name] = tally
         if time.monotonic() - last[0] > 30 or i + 1 == args.inputs:
             last[0] = time.monotonic()
+            tally.seconds = time.monotonic() - started[name]
             bad = sum(tally.counts.get(k, 0) for k in fuzzing.PROBLEMS)
             print(f"{name}: {i + 1}/{args.inputs} inputs, {bad} findings", file=sys.stderr, flush=True)
+            if args.json:  # the figures so far, should the campaign be stopped
+                Path(args.json).write_text(fuzzing.to_json(partial))
 
     t = fuzzing.campaign(fams, names, args.inputs, seed=args.seed, timeout=args.timeout, memory_mb=args.memory_mb,
                          work=work / "inputs", keep=Path(args.keep) if args.keep else None, progress=progress)

@@ -262,7 +262,7 @@ class Dataset:
                 files = set(z.files)
                 if "format" not in files or str(z["format"]) != FORMAT:
                     raise DatasetError(located(path, "format", f"not a fastslam-bench dataset (expected format {FORMAT!r})"))
-                version = int(z["version"])
+                version = _version(path, z["version"])
                 if version > VERSION:
                     raise DatasetError(located(path, "version", f"written by a newer fastslam-bench (version {version} > {VERSION})"))
                 a = {k: z[k] for k in _ARRAYS if k in files}
@@ -270,7 +270,7 @@ class Dataset:
                 meta = json.loads(str(z["meta"]))
         except DatasetError:
             raise
-        except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as e:
+        except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError, NotImplementedError) as e:
             raise DatasetError(located(path, None, f"damaged or truncated dataset file ({type(e).__name__}: {e})")) from None
         for req in ("t", "odom", "gt", "map_spec"):
             if req not in a:
@@ -301,6 +301,7 @@ class Dataset:
 
 # the fixed sizes of a stored dataset's small arrays, and which arrays are one row per frame
 _SIZES = {"map_spec": 5, "lidar": 3, "landmark_sensor": 4, "alphas": 4}
+_COLUMNS = {"odom": 3, "gt": 3, "ranges": 0, "sightings": 3, "landmarks": 2, "occ": 0, "relations": 5}  # 0: any
 
 
 def _check_arrays(path, a: dict, meta):
@@ -315,8 +316,23 @@ def _check_arrays(path, a: dict, meta):
             raise DatasetError(located(path, k, f"expected {_SIZES[k]} numbers, got shape {v.shape}"))
         if k in ("t", "angles", "sight_ptr") and v.ndim != 1:
             raise DatasetError(located(path, k, f"expected a 1-D array, got shape {v.shape}"))
+        if k in _COLUMNS and (v.ndim != 2 or (_COLUMNS[k] and v.shape[1] != _COLUMNS[k])):
+            want = f"(rows, {_COLUMNS[k]})" if _COLUMNS[k] else "2-D"
+            raise DatasetError(located(path, k, f"expected shape {want}, got {v.shape}"))
         if k == "sight_ptr" and v.dtype.kind not in "iu":
             raise DatasetError(located(path, k, f"expected integer indices, got dtype {v.dtype}"))
-        if k in ("map_spec", "lidar", "landmark_sensor", "alphas", "angles", "sightings") \
+        if k in ("map_spec", "lidar", "landmark_sensor", "alphas", "angles", "sightings", "relations") \
                 and not np.isfinite(v.astype(float)).all():
             raise DatasetError(located(path, k, "values must be finite"))
+
+
+def _version(path, v) -> int:
+    """The format version of a stored dataset: a whole number."""
+    ok = v.shape == () and v.dtype.kind in "iuf" and np.isfinite(v) and float(v) == int(v) and 0 <= float(v) < 1e6
+    if not ok:
+        raise DatasetError(located(path, "version", f"expected a format version number (1 to {VERSION})"))
+    return int(v)
+    if "relations" in a and len(a["relations"]):
+        ij = a["relations"][:, :2]
+        if (ij < 0).any() or (ij >= len(a["t"])).any() or (ij != np.round(ij)).any():
+            raise DatasetError(located(path, "relations", f"frame indices must be whole numbers in 0..{len(a['t']) - 1}"))

@@ -128,6 +128,12 @@ def read_map(yaml_path) -> tuple[np.ndarray, MapSpec]:
 
     check_map_spec(yaml_path, res, origin[:2], (1, 1))
     pgm = yaml_path.parent / meta["image"]
+    try:
+        found = pgm.is_file()
+    except (OSError, ValueError):  # a name too long, or with a NUL byte
+        found = False
+    if not found:
+        raise DatasetError(located(yaml_path, "image", f"map image {meta['image'][:60]!r} not found beside it"))
     from PIL import Image
 
     try:

@@ -154,7 +154,8 @@ def check_map_spec(where, resolution, origin, shape):
     if not (math.isfinite(res) and res > 0):
         raise DatasetError(located(where, "map resolution", f"{res:g} m: expected a positive number"))
     check_values(where, "map origin", origin, MAX_COORD_M)
-    rows, cols = shape
+    check_values(where, "map shape", shape, MAX_MAP_CELLS, "cells")
+    rows, cols = (int(v) for v in shape)
     if rows < 1 or cols < 1:
         raise DatasetError(located(where, "map shape", f"{rows} x {cols} cells: expected at least one cell"))
     if rows * cols > MAX_MAP_CELLS:
@@ -174,7 +175,12 @@ def map_spec_around(where, xy, margin: float, resolution: float):
     check_values(where, "odometry x y", xy, MAX_COORD_M)
     lo = xy.min(axis=0) - margin
     hi = xy.max(axis=0) + margin
-    rows, cols = (int(math.ceil((hi[1] - lo[1]) / res)), int(math.ceil((hi[0] - lo[0]) / res)))
+    with np.errstate(over="ignore"):
+        size = np.ceil((hi - lo) / res)  # (cols, rows), as floats: a tiny resolution gives inf, not an error
+    if not (np.isfinite(size).all() and (size <= MAX_MAP_CELLS).all() and float(size[0]) * float(size[1]) <= MAX_MAP_CELLS):
+        raise DatasetError(located(where, "map extent", f"{hi[0] - lo[0]:.6g} x {hi[1] - lo[1]:.6g} m at {res:g} m is over "
+                                                        f"the bound of {MAX_MAP_CELLS:,} cells (odometry far away or damaged?)"))
+    rows, cols = int(size[1]), int(size[0])
     check_map_spec(where, res, (lo[0], lo[1]), (rows, cols))
     return MapSpec(res, (float(lo[0]), float(lo[1])), (rows, cols))
 
@@ -185,7 +191,11 @@ def check_bounds(ds):
     where = ds.source or ds.name
     check_values(where, "t", ds.t, MAX_TIME_S, "s")
     check_values(where, "odom", ds.odom[:, :2], MAX_COORD_M)
-    gt = np.asarray(ds.gt, float)[:, :2]
+    gt = np.asarray(ds.gt, float)
+    part = np.isnan(gt).any(axis=1) & ~np.isnan(gt).all(axis=1)
+    if part.any():
+        raise DatasetError(located(where, f"gt[{int(np.flatnonzero(part)[0])}]",
+                                   "partly unknown: a ground-truth pose is known whole (x, y, theta) or NaN whole"))
     check_values(where, "gt", np.where(np.isnan(gt), 0.0, gt), MAX_COORD_M)
     ms = ds.map_spec
     check_map_spec(where, ms.resolution, ms.origin, ms.shape)

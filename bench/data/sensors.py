@@ -85,6 +85,8 @@ PROFILES: dict[str, SensorProfile] = {
 
 
 def get_profile(name: str) -> SensorProfile:
+    if not isinstance(name, str):
+        raise ConfigError(f"sensor profile: expected a name, got {str(name)[:40]!r} (known: {', '.join(PROFILES)})")
     try:
         return PROFILES[name]
     except KeyError:

@@ -150,10 +150,8 @@ def _worker_main(conn, threads, plugins):
 
 def _died(code) -> str:
     """How a worker process ended, as a failed run's error says it."""
-    import signal
-
     if code is not None and code < 0:
-        return f"worker died (signal {-code}{', ' + signal.Signals(-code).name if -code in signal.Signals._value2member_map_ else ''})"
+        return f"worker died (signal {-code})"  # 9: the OOM killer or kill -9
     return f"worker died (exit code {code})"
 
 

@@ -234,7 +234,11 @@ def _expand(path, where, suite_name, e, top_seeds, top_limit):
     if isinstance(limit, bool) or not isinstance(limit, (int, float)) or limit < 0:
         raise ConfigError(located(path, f"{where}.time_limit", f"expected seconds >= 0 (0: no limit), got {limit!r}"))
     limit = float(limit)
-    res = float(e.get("resolution", 0.05))
+    res = e.get("resolution", 0.05)
+    if isinstance(res, bool) or not isinstance(res, (int, float)) or not (0 < res <= 100):
+        raise ConfigError(located(path, f"{where}.resolution", f"expected a map resolution in metres (0 < r <= 100), "
+                                                               f"got {str(res)[:40]}"))
+    res = float(res)
     from bench.data.readers import READERS, reader_options
 
     path_opts = {o for r in READERS for o in r.path_options}

@@ -316,7 +316,7 @@ def build_seeds(work: Path) -> dict[str, Family]:
                               [Seed({"log.log.gz": gzip.compress(s.files["log.log"], mtime=0)}, {"log.log.gz": "gzip"},
                                     "log.log.gz") for s in carmen_seeds], lambda p: open_dataset(p, relations=None),
                               check_dataset)
-    rel_log = _excerpt_carmen(REAL / "intel.raw.log.gz", 150)
+    rel_log = _excerpt_carmen(REAL / "intel.raw.log.gz", 120, skip=190)  # where the relations begin
     rel = _relations_for(rel_log, REAL / "intel.relations")
     fam["relations"] = Family("relations", "Kuemmerle relations files (with an Intel excerpt)",
                               [Seed({"intel.log": rel_log, "intel.relations": rel}, {"intel.relations": "text"}, "intel.log")],
@@ -332,8 +332,8 @@ def build_seeds(work: Path) -> dict[str, Family]:
                           [Seed({"scene_x.toml": scene_toml, "scene_1.png": scene_png},
                                 {"scene_x.toml": "text", "scene_1.png": "binary"}, "scene_x.toml")],
                           load_scene, check_scene)
-    suites = [Seed({"suite.toml": (BUILTIN / "suites" / f"{n}.toml").read_bytes()}, {"suite.toml": "text"}, "suite.toml")
-              for n in ("smoke", "real")]
+    suites = [Seed({"suite.toml": (BUILTIN / "suites" / f"{n}.toml").read_bytes().replace(
+        b"../shared/data/real/", str(REAL).encode() + b"/")}, {"suite.toml": "text"}, "suite.toml") for n in ("smoke", "real")]
     fam["suite"] = Family("suite", "suite TOML files", suites, load_suite, check_suite)
 
     occ = sim.occ.astype(float)
@@ -343,8 +343,8 @@ def build_seeds(work: Path) -> dict[str, Family]:
                               {"map.yaml": "text", "map.pgm": "binary"}, "map.yaml")], read_map, check_map)
 
     sim.save(work / "sim.npz")
-    real_ds = open_dataset(REAL / "aces.raw.log.gz", relations=None, max_frames=10)
-    real_ds.save(work / "real.npz")
+    (work / "aces.log").write_bytes(aces)
+    open_dataset(work / "aces.log", relations=None, max_frames=10).save(work / "real.npz")
     fam["npz"] = Family("npz", "dataset .npz files (fastslam-bench export)",
                         [Seed({"d.npz": (work / n).read_bytes()}, {"d.npz": "npz"}, "d.npz") for n in ("sim.npz", "real.npz")],
                         lambda p: open_dataset(p), check_dataset)
