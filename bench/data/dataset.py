@@ -270,7 +270,7 @@ class Dataset:
                 meta = json.loads(str(z["meta"]))
         except DatasetError:
             raise
-        except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError, NotImplementedError) as e:
+        except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError, NotImplementedError, RuntimeError) as e:
             raise DatasetError(located(path, None, f"damaged or truncated dataset file ({type(e).__name__}: {e})")) from None
         for req in ("t", "odom", "gt", "map_spec"):
             if req not in a:
@@ -310,6 +310,8 @@ def _check_arrays(path, a: dict, meta):
     if not isinstance(meta, dict):
         raise DatasetError(located(path, "meta", f"expected a JSON object, got {type(meta).__name__}"))
     for k, v in a.items():
+        if not isinstance(v, np.ndarray):  # a member of the archive that is not a .npy array
+            raise DatasetError(located(path, k, "not a NumPy array in the archive"))
         if v.dtype.kind not in "biuf":
             raise DatasetError(located(path, k, f"expected numbers, got an array of dtype {v.dtype}"))
         if k in _SIZES and v.shape != (_SIZES[k],):
@@ -328,7 +330,7 @@ def _check_arrays(path, a: dict, meta):
 
 def _version(path, v) -> int:
     """The format version of a stored dataset: a whole number."""
-    ok = v.shape == () and v.dtype.kind in "iuf" and np.isfinite(v) and float(v) == int(v) and 0 <= float(v) < 1e6
+    ok = isinstance(v, np.ndarray) and v.shape == () and v.dtype.kind in "iuf" and np.isfinite(v) and float(v) == int(v) and 0 <= float(v) < 1e6
     if not ok:
         raise DatasetError(located(path, "version", f"expected a format version number (1 to {VERSION})"))
     return int(v)
