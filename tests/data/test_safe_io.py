@@ -127,3 +127,17 @@ def test_copy_of_a_real_log_still_reads(tmp_path, shared_data):
     shutil.copy(shared_data / "real" / "aces.raw.log.gz", p)
     ds = open_dataset(p, relations=None, max_frames=5)
     assert len(ds) == 5 and np.isfinite(ds.odom).all()
+
+
+@pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
+def test_ros2_bag_with_a_huge_odometry_value(tmp_path, storage, recwarn):
+    from bench.data.rosbag import write_rosbag2
+    from bench.data.simulate import simulate
+
+    ds = simulate("scene_1", seed=0, sensor="sparse").truncated(5)
+    ds.odom[2, 0] = 1e308  # after validation: what a damaged or hand-made bag holds
+    bag = write_rosbag2(ds, tmp_path / "bag", storage=storage)
+    with pytest.raises(DatasetError, match="beyond the bound") as e:
+        open_dataset(bag)
+    _one_line(e, bag)
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
