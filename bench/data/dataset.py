@@ -44,6 +44,7 @@ import numpy as np
 
 from algorithms.types import Frame, LandmarkSensorSpec, LidarSpec, MapSpec, Setup
 
+from bench.data.safe_io import check_bounds, check_map_spec
 from bench.errors import DatasetError, located
 
 FORMAT = "fastslam-bench-dataset"
@@ -216,6 +217,7 @@ class Dataset:
                 raise DatasetError(located(where, "sight_ptr", "inconsistent with sightings"))
             if self.sightings.ndim != 2 or self.sightings.shape[1] != 3 or not np.isfinite(self.sightings).all():
                 raise DatasetError(located(where, "sightings", "expected finite rows of (id, range, bearing)"))
+        check_bounds(self)  # finite, bounded stamps, poses, sensor and map (bench.data.safe_io)
 
     # ------------------------------------------------------------------ frames
     def frame(self, k: int) -> Frame:
@@ -355,11 +357,11 @@ class Dataset:
         if not path.exists():
             raise DatasetError(located(path, None, "dataset file not found"))
         try:
-            with np.load(path, allow_pickle=False) as z:
+            with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as z:  # closed on any error
                 files = set(z.files)
                 if "format" not in files or str(z["format"]) != FORMAT:
                     raise DatasetError(located(path, "format", f"not a fastslam-bench dataset (expected format {FORMAT!r})"))
-                version = int(z["version"])
+                version = _version(path, z["version"])
                 if version > VERSION:
                     raise DatasetError(located(path, "version", f"written by a newer fastslam-bench (version {version} > {VERSION})"))
                 a = {k: z[k] for k in _ARRAYS if k in files}
@@ -367,12 +369,14 @@ class Dataset:
                 meta = json.loads(str(z["meta"]))
         except DatasetError:
             raise
-        except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as e:
+        except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError, NotImplementedError, RuntimeError) as e:
             raise DatasetError(located(path, None, f"damaged or truncated dataset file ({type(e).__name__}: {e})")) from None
         for req in ("t", "odom", "gt", "map_spec"):
             if req not in a:
                 raise DatasetError(located(path, req, "missing array"))
-        m = a["map_spec"]
+        _check_arrays(path, a, meta)
+        m = a["map_spec"].astype(float)
+        check_map_spec(path, m[0], m[1:3], (m[3], m[4]))  # before the int() of a huge or NaN count
         spec = MapSpec(float(m[0]), (float(m[1]), float(m[2])), (int(m[3]), int(m[4])))
         lidar = None
         if "ranges" in a:
@@ -393,3 +397,44 @@ class Dataset:
             relations=a.get("relations"), meta=meta, source=str(path),
             scan_geometry=a.get("scan_geometry"), angle_sets=a.get("angle_sets"),
         )
+
+
+# the fixed sizes of a stored dataset's small arrays, and which arrays are one row per frame
+_SIZES = {"map_spec": 5, "lidar": 3, "landmark_sensor": 4, "alphas": 4}
+_COLUMNS = {"odom": 3, "gt": 3, "ranges": 0, "sightings": 3, "landmarks": 2, "occ": 0, "relations": 5}  # 0: any
+
+
+def _check_arrays(path, a: dict, meta):
+    """Refuse in one line a stored dataset whose arrays are not numbers of the documented shapes
+    (a damaged or hand-made file), before anything is built from them."""
+    if not isinstance(meta, dict):
+        raise DatasetError(located(path, "meta", f"expected a JSON object, got {type(meta).__name__}"))
+    for k, v in a.items():
+        if not isinstance(v, np.ndarray):  # a member of the archive that is not a .npy array
+            raise DatasetError(located(path, k, "not a NumPy array in the archive"))
+        if v.dtype.kind not in "biuf":
+            raise DatasetError(located(path, k, f"expected numbers, got an array of dtype {v.dtype}"))
+        if k in _SIZES and v.shape != (_SIZES[k],):
+            raise DatasetError(located(path, k, f"expected {_SIZES[k]} numbers, got shape {v.shape}"))
+        if k in ("t", "angles", "sight_ptr") and v.ndim != 1:
+            raise DatasetError(located(path, k, f"expected a 1-D array, got shape {v.shape}"))
+        if k in _COLUMNS and (v.ndim != 2 or (_COLUMNS[k] and v.shape[1] != _COLUMNS[k])):
+            want = f"(rows, {_COLUMNS[k]})" if _COLUMNS[k] else "2-D"
+            raise DatasetError(located(path, k, f"expected shape {want}, got {v.shape}"))
+        if k == "sight_ptr" and v.dtype.kind not in "iu":
+            raise DatasetError(located(path, k, f"expected integer indices, got dtype {v.dtype}"))
+        if k in ("map_spec", "lidar", "landmark_sensor", "alphas", "angles", "sightings", "relations") \
+                and not np.isfinite(v.astype(float)).all():
+            raise DatasetError(located(path, k, "values must be finite"))
+
+
+def _version(path, v) -> int:
+    """The format version of a stored dataset: a whole number."""
+    ok = isinstance(v, np.ndarray) and v.shape == () and v.dtype.kind in "iuf" and np.isfinite(v) and float(v) == int(v) and 0 <= float(v) < 1e6
+    if not ok:
+        raise DatasetError(located(path, "version", f"expected a format version number (1 to {VERSION})"))
+    return int(v)
+    if "relations" in a and len(a["relations"]):
+        ij = a["relations"][:, :2]
+        if (ij < 0).any() or (ij >= len(a["t"])).any() or (ij != np.round(ij)).any():
+            raise DatasetError(located(path, "relations", f"frame indices must be whole numbers in 0..{len(a['t']) - 1}"))

@@ -102,23 +102,10 @@ def open_run_dataset(spec):
 UNAVAILABLE = "log not available"  # how a skipped run's error starts when its public log could not be had
 
 
-def new_record(spec) -> dict:
-    """A run's record before it runs: what ran, status ok."""
-    rec = {
-        "suite": spec.suite, "experiment": spec.experiment, "run": spec.name, "estimator": spec.estimator,
-        "params": json.dumps(dict(spec.params), default=str), "dataset": spec.data.label, "dataset_kind": spec.data.kind,
-        "sensor": spec.data.sensor, "noise": spec.data.noise, "odom_noise": spec.data.odom_noise, "seed": spec.seed,
-        "status": "ok", "error": "",
-    }
-    for k, v in spec.params:
-        rec[f"p_{k}"] = v
-    return rec
-
-
 def unavailable_payload(spec, reason: str) -> dict:
     """The stored result of a run whose public log cannot be had here: skipped, saying why and how
     to fetch it (a later run of the suite tries again)."""
-    rec = new_record(spec)
+    rec = base_record(spec)
     rec["status"] = "skipped"
     rec["error"] = f"{UNAVAILABLE}: {reason}"
     return {"record": rec}
@@ -138,7 +125,7 @@ def execute(spec, threads: int | None = None, plugins: tuple = (), dataset=None)
     for p in plugins:
         load_plugin(p)
     warm_up([spec])
-    rec = new_record(spec)
+    rec = base_record(spec)
     payload = {"record": rec}
     t_start = time.perf_counter()
     memory = RunPeakMemory()
@@ -160,6 +147,27 @@ def execute(spec, threads: int | None = None, plugins: tuple = (), dataset=None)
     if peak is not None:
         rec["run_peak_mb"] = peak
     return payload
+
+
+def failed_payload(spec, error: str) -> dict:
+    """The payload of a run that failed outside ``execute`` (its worker process died)."""
+    rec = base_record(spec)
+    rec["status"] = "failed"
+    rec["error"] = error
+    return {"record": rec}
+
+
+def base_record(spec) -> dict:
+    """A run's record before it runs: its names, parameters and dataset; status ok."""
+    rec = {
+        "suite": spec.suite, "experiment": spec.experiment, "run": spec.name, "estimator": spec.estimator,
+        "params": json.dumps(dict(spec.params), default=str), "dataset": spec.data.label, "dataset_kind": spec.data.kind,
+        "sensor": spec.data.sensor, "noise": spec.data.noise, "odom_noise": spec.data.odom_noise, "seed": spec.seed,
+        "status": "ok", "error": "",
+    }
+    for k, v in spec.params:
+        rec[f"p_{k}"] = v
+    return rec
 
 
 def _execute(spec, rec, payload, t_start, dataset, memory):
