@@ -295,7 +295,7 @@ def build_seeds(work: Path) -> dict[str, Family]:
     from bench.data.sources import open_dataset
     from bench.data.scene import load_scene
     from bench.run.specs import load_suite
-    from bench import BUILTIN
+    from bench import SCENES, SUITES
 
     work.mkdir(parents=True, exist_ok=True)
     sim = simulate("scene_1", seed=0, sensor="sparse").truncated(12)
@@ -326,13 +326,13 @@ def build_seeds(work: Path) -> dict[str, Family]:
     fam["tum"] = Family("tum", "TUM trajectories", [Seed({"traj.tum": tum.read_bytes()}, {"traj.tum": "text"}, "traj.tum")],
                         read_tum, check_tum)
 
-    scene_toml = (BUILTIN / "scenes" / "scene_1.toml").read_bytes()
-    scene_png = (BUILTIN / "scenes" / "scene_1.png").read_bytes()
+    scene_toml = (SCENES / "scene_1.toml").read_bytes()
+    scene_png = (SCENES / "scene_1.png").read_bytes()
     fam["scene"] = Family("scene", "scene TOML files and their images",
                           [Seed({"scene_x.toml": scene_toml, "scene_1.png": scene_png},
                                 {"scene_x.toml": "text", "scene_1.png": "binary"}, "scene_x.toml")],
                           load_scene, check_scene)
-    suites = [Seed({"suite.toml": (BUILTIN / "suites" / f"{n}.toml").read_bytes().replace(
+    suites = [Seed({"suite.toml": (SUITES / f"{n}.toml").read_bytes().replace(
         b"../shared/data/real/", str(REAL).encode() + b"/")}, {"suite.toml": "text"}, "suite.toml") for n in ("smoke", "real")]
     fam["suite"] = Family("suite", "suite TOML files", suites, load_suite, check_suite)
 
