@@ -18,6 +18,7 @@ from . import optimisers  # noqa: F401  (registers none, pso, de)
 from . import grid_fastslam  # noqa: F401  (registers fastslam, fastslam-pso, fastslam-de)
 from . import landmark_fastslam  # noqa: F401  (registers fastslam-landmarks[-pso|-de])
 from . import baselines  # noqa: F401  (registers odometry, kiss-icp, ekf-slam)
+from . import graph_slam  # noqa: F401  (registers graph-slam)
 from .base import Estimator, MapEstimate  # noqa: F401
 from .optimisers import OptimiseResult, PoseOptimiser  # noqa: F401
 from .registry import ESTIMATORS, OPTIMISERS, Registry, RegistryError, instance_name  # noqa: F401

@@ -80,6 +80,12 @@ class Estimator:
         """Pose covariance (3, 3) of the last step, where the estimator has one."""
         return None
 
+    def pose_graph(self) -> dict | None:
+        """A pose-graph estimator's graph after the run, for the run's artefacts: ``g2o`` (the graph
+        in g2o text format), ``loops`` ((K, 4) loop closures as segments x0, y0, x1, y1 in the
+        final frame), ``nodes`` ((N, 3) optimised node poses); None for estimators without one."""
+        return None
+
     def summary(self) -> dict:
         """What the harness records about the estimator after a run, all keys optional:
 

@@ -86,6 +86,15 @@ class TiledMaps:
         if self._need.shape != self.table.shape:
             self._need = np.zeros_like(self.table, dtype=np.bool_)
 
+    def add_slots(self, k: int = 1) -> int:
+        """Append ``k`` empty grids (all cells unknown, sharing the unknown tile); returns the index
+        of the first. A pose graph keeps its submaps this way: one slot per submap, tiles only
+        where its scans fall."""
+        first = self.n
+        self.table = np.concatenate([self.table, np.zeros((int(k), self.ty, self.tx), dtype=np.int32)])
+        self._need = np.zeros_like(self.table, dtype=np.bool_)
+        return first
+
     def logodds(self, p: int) -> np.ndarray:
         return k.dense_of(self.pool, self.table, int(p), self.rows, self.cols, k.LOGODDS)
 

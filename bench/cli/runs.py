@@ -190,8 +190,9 @@ def _run_picture(path, spec, ds, payload, rec):
     elif isinstance(rec.get("rel_trans_mean"), float) and math.isfinite(rec["rel_trans_mean"]):
         score = f": relation error {rec['rel_trans_mean']:.3f} m, {rec.get('rel_rot_mean', math.nan):.2f} deg"
     lms = ds.landmarks if getattr(ds, "landmarks", None) is not None and not ds.has_scans else None
+    graph = payload.get("pose_graph") or {}
     return plot_run_map(path, prob, mspec, payload["final"], gt=payload.get("gt"), odom=ds.odom, landmarks=lms,
-                        title=f"{spec.name} on {spec.data.label}, seed {spec.seed}{score}")
+                        loops=graph.get("loops"), title=f"{spec.name} on {spec.data.label}, seed {spec.seed}{score}")
 
 
 def cmd_run(args):

@@ -18,7 +18,7 @@ from bench.report.inputs import _attach_maps, collect, save_compact
 from bench.report.selection import _pick, _real_logs, _scene_of, _sweep, real_map_runs
 from bench.report.plots import crop_map
 from bench.report.stats import CI_RULE, VERDICT_RULE, fmt_ci
-from bench.report.style import FASTSLAM_VARIANTS
+from bench.report.style import FASTSLAM_VARIANTS, run_label
 from bench.report.tables import NOISE_COLUMNS, accuracy_table, claims, comparisons, failures_table, real_table, table1
 
 
@@ -274,6 +274,8 @@ def render_report(results, out=None, title=None, suite_description: str = "") ->
             rows = []
             for key, g in ok.groupby(keys, dropna=False):
                 row = dict(zip(keys, key if isinstance(key, tuple) else (key,)))
+                if "run" in row:
+                    row["run"] = run_label(row["run"], g["estimator"].iloc[0])
                 row["seeds"] = g["seed"].nunique()
                 for col in NOISE_COLUMNS:
                     if col in g and pd.to_numeric(g[col], errors="coerce").notna().any():

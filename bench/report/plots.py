@@ -74,10 +74,11 @@ def crop_map(prob, spec_arr, margin=10):
     return prob[r0:r1, c0:c1], np.array([res, ox + c0 * res, oy + r0 * res])
 
 
-def plot_run_map(path, prob, spec, traj, gt=None, odom=None, landmarks=None, title: str = "") -> Path:
+def plot_run_map(path, prob, spec, traj, gt=None, odom=None, landmarks=None, title: str = "", loops=None) -> Path:
     """One run at a glance: its map (the scans laid along the estimated poses), the estimated
-    trajectory, and the ground truth or, without one, the odometry. Real logs are cropped to the
-    part of the map that was observed."""
+    trajectory, and the ground truth or, without one, the odometry; a pose graph's loop closures
+    (``loops`` (K, 4): segments x0, y0, x1, y1) as thin lines. Real logs are cropped to the part of
+    the map that was observed."""
     from algorithms.types import MapSpec
 
     fig, ax = plt.subplots(figsize=(7.0, 6.0))
@@ -95,6 +96,12 @@ def plot_run_map(path, prob, spec, traj, gt=None, odom=None, landmarks=None, tit
     if landmarks is not None and len(landmarks):
         ax.plot(landmarks[:, 0], landmarks[:, 1], "*", color="tab:purple", ms=6, label="landmarks")
     ax.plot(traj[:, 0], traj[:, 1], "-", color="tab:red", lw=0.9, label="estimate")
+    if loops is not None and len(loops):
+        from matplotlib.collections import LineCollection
+
+        seg = np.asarray(loops, float).reshape(-1, 2, 2)
+        ax.add_collection(LineCollection(seg, colors="tab:orange", linewidths=0.6, alpha=0.8, zorder=3))
+        ax.plot([], [], "-", color="tab:orange", lw=0.8, label=f"loop closures ({len(seg)})")
     ax.plot(traj[0, 0], traj[0, 1], "o", color="tab:green", ms=5, label="start")
     ax.legend(fontsize=8, loc="best")
     ax.set_title(title, fontsize=9)

@@ -12,7 +12,7 @@ from bench.schema import short_header
 from bench.report.reference import GMAPPING_30, PAPER_TABLE1, PUBLISHED_REAL
 from bench.report.selection import _n, _real_logs, _sweep, _time_col
 from bench.report.stats import ALPHA, _level, fmt_ci, interaction_verdict, paired, rank_biserial, relative_effect, verdict, wilcoxon
-from bench.report.style import CORRECTED, FASTSLAM_VARIANTS, REAL_ESTIMATORS, label
+from bench.report.style import CORRECTED, FASTSLAM_VARIANTS, REAL_ESTIMATORS, label, run_label
 
 
 # ----------------------------------------------------------------------------- tables
@@ -30,7 +30,7 @@ def accuracy_table(df) -> pd.DataFrame:
         ok = ok[ok["experiment"] == "main"]
     rows = []
     for (ds, run), g in ok.groupby(["dataset", "run"], sort=True):
-        row = {"dataset": ds, "run": run, "seeds": int(g["seed"].nunique())}
+        row = {"dataset": ds, "run": run_label(run, g["estimator"].iloc[0]), "seeds": int(g["seed"].nunique())}
         for col in ACCURACY_COLUMNS:
             if col in g and pd.to_numeric(g[col], errors="coerce").notna().any():
                 row[short_header(col)] = fmt_ci(g[col])
@@ -266,7 +266,7 @@ def real_table(df):
             g = d[d["run"] == run].sort_values("seed")
             num = lambda c: pd.to_numeric(g[c], errors="coerce") if c in g else pd.Series(dtype=float)  # noqa: E731
             rows.append({
-                "log": ds, "run": run, "seeds": int(g["seed"].nunique()),
+                "log": ds, "run": run_label(run, g["estimator"].iloc[0]), "seeds": int(g["seed"].nunique()),
                 "translation (m), mean [95 % CI]": fmt_ci(g["rel_trans_mean"]),
                 "per seed (m)": " / ".join(f"{v:.3f}" for v in num("rel_trans_mean")),
                 "std over relations (m)": f"{num('rel_trans_std').mean():.3f}",

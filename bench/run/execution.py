@@ -199,6 +199,9 @@ def _execute(spec, rec, payload, t_start, dataset, memory):
     payload["diagnostics"] = diag_rows
     if ds.has_ground_truth:
         payload["gt"] = ds.gt
+    graph = est.pose_graph()
+    if graph is not None:
+        payload["pose_graph"] = graph
     out = RunOutput(spec, ds, final, online, covs, diag_rows, own_map=est.map(), about=est.summary())
     rec.update(score(out))
     payload.update(out.artefacts)

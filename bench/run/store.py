@@ -93,6 +93,9 @@ class ResultStore:
         if "own_map" in payload:
             write_map(tmp / "own_map", *payload["own_map"])
             rec["own_map_file"] = f"runs/{run_id}/own_map.yaml"
+        if payload.get("pose_graph") is not None and payload["pose_graph"].get("g2o"):
+            (tmp / "pose_graph.g2o").write_text(payload["pose_graph"]["g2o"])
+            rec["pose_graph_file"] = f"runs/{run_id}/pose_graph.g2o"
         if payload.get("diagnostics"):
             import pandas as pd
 

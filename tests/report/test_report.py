@@ -338,3 +338,24 @@ def test_the_unfinished_runs_table_is_in_run_order_whatever_order_the_store_list
     t = orders[0]
     assert list(zip(t["run"], t["dataset"], t["seed"])) == [("fastslam", "aces", 1)] + [
         ("ekf-slam", ds, seed) for ds in ("aces", "intel") for seed in (0, 1, 2)]
+
+
+def test_graph_slam_is_a_reference_row_in_the_tables_and_in_no_claim():
+    """graph-slam runs beside the paper's estimators as a reference row (marked so), and no claim
+    or comparison of the paper reads it."""
+    from bench.report.style import REFERENCE_NOTE
+    from bench.report.tables import accuracy_table, claims
+
+    rng = np.random.default_rng(0)
+    rows = []
+    for est in ("fastslam", "fastslam-pso", "graph-slam"):
+        for seed in range(5):
+            rows.append({"status": "ok", "experiment": "main", "dataset": "scene_1", "estimator": est, "run": est,
+                         "seed": seed, "sensor": "reference", "noise": "gaussian:1", "p_particles": 30,
+                         "ate_rmse": (0.1 if est == "graph-slam" else 0.5) + rng.normal(0, 0.01)})
+    df = pd.DataFrame(rows)
+    t = accuracy_table(df)
+    runs = list(t["run"])
+    assert "graph-slam" + REFERENCE_NOTE in runs and "fastslam" in runs and "fastslam" + REFERENCE_NOTE not in runs
+    c = claims(df)
+    assert not c.astype(str).apply(lambda col: col.str.contains("graph", case=False)).any().any()

@@ -1,0 +1,132 @@
+"""The pose-graph estimator (algorithms.graph_slam): loop closure, robustness to a false loop,
+the back end against the front end, the graph as a file, gtsam as an install dependency."""
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from algorithms import ESTIMATORS
+from bench.data.simulate import dataset_for
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _run(ds, **params):
+    est = ESTIMATORS.create("graph-slam", **params)
+    est.reset(ds.setup(), np.random.default_rng(0))
+    online = np.array([est.step(f) for f in ds.frames()])
+    return est, online, est.trajectory()
+
+
+def _ate(path, gt):
+    return float(np.sqrt(np.mean(np.sum((path[:, :2] - gt[:, :2]) ** 2, axis=1))))
+
+
+@pytest.fixture(scope="module")
+def scene_1():
+    """scene_1 (a 20 m x 10 m loop), the reference sensor (20 beams, 0.3 m noise): one run with
+    loop closure and one without, shared by the tests below."""
+    ds = dataset_for("scene_1", seed=0)
+    with_loops = _run(ds)
+    without = _run(ds, loop=False)
+    return ds, with_loops, without
+
+
+def test_gtsam_is_an_install_dependency():
+    deps = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]
+    assert any(d.split(">")[0].split("=")[0].strip() == "gtsam" for d in deps)
+    import gtsam
+
+    assert hasattr(gtsam, "ISAM2") and "graph-slam" in ESTIMATORS
+
+
+def test_a_loop_dead_reckoning_cannot_close_is_closed_by_the_loop_factor(scene_1):
+    ds, (est, _, path), (est0, _, path0) = scene_1
+    gt = ds.gt
+    odom_end = float(np.hypot(*(ds.odom[-1, :2] - gt[-1, :2])))
+    end0 = float(np.hypot(*(path0[-1, :2] - gt[-1, :2])))
+    end = float(np.hypot(*(path[-1, :2] - gt[-1, :2])))
+    assert odom_end > 2.0  # dead reckoning ends metres from where the loop closes
+    assert end0 > 2.0 and est0.summary()["loops_accepted"] == 0  # so does the front end alone
+    s = est.summary()
+    assert s["loops_accepted"] > 0 and s["loops_tried"] >= s["loops_accepted"]
+    assert end < 0.25 * end0 and end < 1.0
+    assert any(k == "loop" for _, _, k in est.edges)
+
+
+def test_the_optimised_trajectory_is_no_worse_than_the_front_end_alone(scene_1):
+    ds, (est, online, path), (_, _, path0) = scene_1
+    gt = ds.gt
+    # the front end alone: the same estimator with no loop factor, its chain of match and odometry factors
+    assert _ate(path, gt) <= _ate(path0, gt)
+    assert _ate(path, gt) < 0.5 * _ate(ds.odom, gt)
+
+
+@pytest.mark.parametrize("robust, moves_less", [("cauchy", True), ("none", False)])
+def test_a_wrong_loop_factor_moves_the_result_by_less_than_a_bound_under_the_robust_kernel(scene_1, robust,
+                                                                                           moves_less):
+    """A false loop (two nodes 10 m apart said to be 1 m apart, as certain as a typical accepted
+    loop) moves the optimised nodes by under BOUND m at most under the default Cauchy kernel, and by
+    more without a robust kernel. (Huber, whose influence grows without bound, moved them 0.64 m
+    here: docs/graph-slam.md.)"""
+    import gtsam
+
+    BOUND = 0.15
+    ds, (est, _, _), _ = scene_1
+    base, _ = est.batch_optimise()
+    nodes = est.pose_graph()["nodes"]
+    n = len(nodes)
+    d = np.hypot(*(nodes[:, None, :2] - nodes[None, :, :2]).transpose(2, 0, 1))
+    i, j = np.unravel_index(np.argmin(np.abs(d - 10.0) + 1e9 * (np.arange(n)[None, :] - np.arange(n)[:, None] < n // 4)),
+                            d.shape)
+    assert abs(d[i, j] - 10.0) < 1.0
+    assert est.loop_factors
+    info = est.loop_factors[len(est.loop_factors) // 2][3]  # as certain as a typical accepted loop
+    graph = gtsam.NonlinearFactorGraph(est.graph)
+    graph.add(gtsam.BetweenFactorPose2(gtsam.symbol("x", int(i)), gtsam.symbol("x", int(j)), gtsam.Pose2(1.0, 0.0, 0.0),
+                                       est.loop_noise(info, robust)))
+    moved, _ = est.batch_optimise(graph, base, max_iterations=100)
+    shift = max(np.hypot(base.atPose2(gtsam.symbol("x", k)).x() - moved.atPose2(gtsam.symbol("x", k)).x(),
+                         base.atPose2(gtsam.symbol("x", k)).y() - moved.atPose2(gtsam.symbol("x", k)).y())
+                for k in range(n))
+    assert (shift < BOUND) == moves_less, shift
+
+
+def test_the_pose_graph_is_a_g2o_file_gtsam_reads(scene_1, tmp_path):
+    import gtsam
+
+    _, (est, _, _), _ = scene_1
+    g = est.pose_graph()
+    f = tmp_path / "graph.g2o"
+    f.write_text(g["g2o"])
+    graph, values = gtsam.readG2o(str(f), False)
+    assert values.size() == est.summary()["nodes"] == len(g["nodes"])
+    assert graph.size() >= len(g["nodes"]) - 1
+    assert g["loops"].shape == (est.summary()["loops_accepted"], 4)
+
+
+def test_run_artefacts_hold_the_graph_and_map_png_draws_its_loops(tmp_path):
+    from bench.report.plots import plot_run_map
+    from bench.run.execution import execute
+    from bench.run.specs import DataSpec, RunSpec
+    from bench.run.store import ResultStore
+
+    spec = RunSpec(suite="t", experiment="t", estimator="graph-slam", params=(),
+                   data=DataSpec(kind="scene", ref="scene_1", max_frames=60), seed=0)
+    payload = execute(spec)
+    assert payload["record"]["status"] == "ok", payload["record"]["error"]
+    ResultStore(tmp_path).write("r", spec, payload)
+    text = (tmp_path / "runs" / "r" / "pose_graph.g2o").read_text()
+    assert text.count("VERTEX_SE2") == len(payload["pose_graph"]["nodes"])
+    png = plot_run_map(tmp_path / "map.png", *payload["map"], payload["final"],
+                       loops=np.array([[1.0, 1.0, 5.0, 5.0]]))
+    assert png.exists()
+
+
+def test_nodes_follow_the_travel_gating():
+    ds = dataset_for("scene_1", seed=0).truncated(60)
+    est, _, path = _run(ds, linear_update=1.0, angular_update=0.5)
+    d = np.hypot(*np.diff(ds.odom[:, :2], axis=0).T).sum()
+    assert 1 < est.summary()["nodes"] <= d / 1.0 + 2
+    assert path.shape == (60, 3) and np.isfinite(path).all()
