@@ -89,7 +89,7 @@ class GraphSLAM(Estimator):
     class Config:
         linear_update: float = -1.0  # m of travel between nodes; -1: 0.5 on recorded data, 0 (every frame) in simulation
         angular_update: float = -1.0  # rad of turn between nodes; -1: 0.25 on recorded data, 0 in simulation
-        submap_nodes: int = -1  # nodes per submap (a new one starts every half of it); -1: 10 on recorded data (Intel, first 4000 frames: 0.031 m against 0.042 m with 20 and 0.034 m with 6), 40 in simulation
+        submap_nodes: int = -1  # nodes per submap (a new one starts every half of it); -1: 20 on recorded data (docs/graph-slam.md: Intel 0.048 m, ACES 0.047 m; with 10: ACES 0.42 m), 40 in simulation
         max_beams: int = 90  # beams scored by the matcher and the loop search (the maps use all)
         sigma: float = 0.0  # likelihood std (m); 0: max(range sigma, cell), and on recorded data at least 0.15 m
         usable_range: float = -1.0  # -1: 15 m on recorded data, else the sensor's
@@ -157,7 +157,7 @@ class GraphSLAM(Estimator):
         self.angular_update = float(c.angular_update) if c.angular_update >= 0 else (REAL_ANGULAR_UPDATE if rec else 0.0)
         usable = float(c.usable_range) if c.usable_range >= 0 else (REAL_USABLE_RANGE if rec else 0.0)
         self.usable_range = min(usable, self.max_range) if usable > 0 else self.max_range
-        self.submap_nodes = c.submap_nodes if c.submap_nodes > 0 else (10 if rec else 40)
+        self.submap_nodes = c.submap_nodes if c.submap_nodes > 0 else (20 if rec else 40)
         ang = np.asarray(lid.angles, float)
         self.ca, self.sa = np.cos(ang), np.sin(ang)
         B = len(ang)
@@ -480,9 +480,13 @@ class GraphSLAM(Estimator):
             d = math.hypot(pose[0] - centre[0], pose[1] - centre[1])
             if d <= s.radius + reach + 0.5 * self.usable_range:
                 cand.append((d, reach, s))
+        # the nearest submaps (local constraints), and as many again of the oldest in reach (the loops
+        # that correct the most drift): without the second half, recent submaps took every slot
         cand.sort(key=lambda t: t[0])
+        near = cand[:(c.loop_candidates + 1) // 2]
+        rest = sorted(cand[len(near):], key=lambda t: t[2].travel_end)[:c.loop_candidates - len(near)]
         found = []
-        for d, reach, s in cand[:c.loop_candidates]:
+        for d, reach, s in near + rest:
             self.loops_tried += 1
             r = self._loop_search(s, self._to_sub(s, pose), reach)
             if r is None:

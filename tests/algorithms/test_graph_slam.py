@@ -128,5 +128,6 @@ def test_nodes_follow_the_travel_gating():
     ds = dataset_for("scene_1", seed=0).truncated(60)
     est, _, path = _run(ds, linear_update=1.0, angular_update=0.5)
     d = np.hypot(*np.diff(ds.odom[:, :2], axis=0).T).sum()
-    assert 1 < est.summary()["nodes"] <= d / 1.0 + 2
+    turn = np.abs(np.angle(np.exp(1j * np.diff(ds.odom[:, 2])))).sum()
+    assert 1 < est.summary()["nodes"] <= d / 1.0 + turn / 0.5 + 2 < 60
     assert path.shape == (60, 3) and np.isfinite(path).all()
