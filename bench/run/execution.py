@@ -24,7 +24,7 @@ _WARM: set = set()  # the (estimator, parameters) configurations whose kernels t
 
 # what warm_up(None) prepares: every built-in estimator family's kernels
 ALL_BUILTIN = (("fastslam", ()), ("fastslam-pso", ()), ("fastslam-de", ()), ("fastslam", (("model", "beam"),)),
-               ("fastslam-landmarks-pso", ()), ("odometry", ()))
+               ("fastslam-landmarks-pso", ()), ("graph-slam", ()), ("odometry", ()))
 
 
 def _configs(specs) -> list:
