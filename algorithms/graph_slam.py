@@ -53,6 +53,8 @@ from .registry import ESTIMATORS
 from .tilemaps import TiledMaps
 from .types import Frame, Setup, se2_between, se2_compose, wrap_angle
 
+REAL_ODOM_WEIGHT = 0.1  # Intel 0.048 m, ACES 0.047 m (docs/graph-slam.md)
+SIM_ODOM_WEIGHT = 10.0  # scene_2 lidar-2d ATE 0.29 m against 2.28 m with 0.1; scene_1 reference 0.40 against 0.47
 _FAR_STAMP = 1e30  # "every cell of the submap counts" for the loop-search kernels' age test
 
 
@@ -103,7 +105,7 @@ class GraphSLAM(Estimator):
         match_prior: float = -1.0  # as the filter's: -1: 0 (likelihood's mode) for a precise sensor, 0.5 x log-likelihood + motion prior for a noisy one
         match_min_fraction: float = 0.3  # a match explaining fewer beams is not a factor (odometry only)
         match_info: float = 1.0  # factor on the match's Hessian (beams' errors are correlated: < 1 tempers it)
-        odom_weight: float = 0.1  # the odometry's information added to a match factor, as a fraction of the motion model's
+        odom_weight: float = -1.0  # the odometry's information added to a match factor, as a multiple of the motion model's; -1: 0.1 on recorded data, 10 in simulation (scene_2 lidar-2d ATE 2.28 -> 0.29 m)
         min_std_xy: float = 0.005  # m: floor of a match factor's standard deviation
         min_std_theta: float = 0.002  # rad
         loop: bool = True
@@ -158,6 +160,9 @@ class GraphSLAM(Estimator):
         usable = float(c.usable_range) if c.usable_range >= 0 else (REAL_USABLE_RANGE if rec else 0.0)
         self.usable_range = min(usable, self.max_range) if usable > 0 else self.max_range
         self.submap_nodes = c.submap_nodes if c.submap_nodes > 0 else (20 if rec else 40)
+        # a simulation's motion model is its true odometry noise, and a matched pose slides along a
+        # corridor that the Hessian sees as only weakly constrained: there the odometry weighs more
+        self.odom_weight = float(c.odom_weight) if c.odom_weight >= 0 else (REAL_ODOM_WEIGHT if rec else SIM_ODOM_WEIGHT)
         ang = np.asarray(lid.angles, float)
         self.ca, self.sa = np.cos(ang), np.sin(ang)
         B = len(ang)
@@ -541,7 +546,7 @@ class GraphSLAM(Estimator):
                 # one factor: the match, its information from the curvature of the match score, plus
                 # odom_weight of the odometry's for the directions the scan leaves free (a corridor)
                 pose = self._from_sub(s, m)
-                info = self._information(s, m) + c.odom_weight * odom_info
+                info = self._information(s, m) + self.odom_weight * odom_info
                 rel = se2_between(self.est[j], pose)
                 self._add(gtsam.BetweenFactorPose2(J, X, gtsam.Pose2(*rel), gtsam.noiseModel.Gaussian.Information(info)),
                           j, i, "match")
