@@ -328,7 +328,7 @@ def test_a_failing_warm_up_says_so_and_does_not_stop(monkeypatch, capsys):
     R.warm_up()
     err = capsys.readouterr().err
     assert "warning: warm-up of fastslam failed (RuntimeError: kernel did not compile)" in err
-    assert err.count("warning: warm-up") == 6  # one line per estimator, and it went on to the next
+    assert err.count("warning: warm-up") == 7  # one line per estimator (graph-slam among them), and it went on to the next
 
 
 def test_the_warm_up_prepares_only_the_estimators_of_the_runs_and_says_when_it_compiles(monkeypatch, capsys):
