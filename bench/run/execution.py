@@ -25,7 +25,7 @@ _WARM: set = set()  # the (estimator, parameters) configurations whose kernels t
 
 # what warm_up(None) prepares: every built-in estimator family's kernels
 ALL_BUILTIN = (("fastslam", ()), ("fastslam-pso", ()), ("fastslam-de", ()), ("fastslam", (("model", "beam"),)),
-               ("fastslam-landmarks-pso", ()), ("odometry", ()))
+               ("fastslam-landmarks-pso", ()), ("graph-slam", ()), ("odometry", ()))
 
 
 def _configs(specs) -> list:
@@ -233,6 +233,9 @@ def _execute(spec, rec, payload, t_start, dataset, memory):
     payload["diagnostics"] = diag_rows
     if ds.has_ground_truth:
         payload["gt"] = ds.gt
+    graph = est.pose_graph()
+    if graph is not None:
+        payload["pose_graph"] = graph
     out = RunOutput(spec, ds, final, online, covs, diag_rows, own_map=est.map(), about=est.summary())
     rec.update(score(out))
     payload.update(out.artefacts)
