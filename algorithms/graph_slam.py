@@ -47,11 +47,28 @@ import numpy as np
 from .base import Estimator, MapEstimate, bend_between_updates
 from .grid_fastslam import (NOISY_MATCH_PRIOR, REAL_ANGULAR_UPDATE, REAL_FREE_PROB, REAL_LINEAR_UPDATE,
                             REAL_MATCH_WINDOW, REAL_SIGMA, REAL_USABLE_RANGE, SIM_FREE_PROB, _logodds)
-from .kernels import scoring as sc
-from .kernels.motion import decompose, motion_stds
 from .registry import ESTIMATORS
-from .tilemaps import TiledMaps
-from .types import Frame, Setup, se2_between, se2_compose, wrap_angle
+from .types import BeamGeometry, Frame, Setup, se2_between, se2_compose, wrap_angle
+
+
+class _Lazy:
+    """A module imported on first use: importing this file, to list the estimator or check its
+    parameters, loads no numba kernels (they compile or load from the cache at reset)."""
+
+    def __init__(self, name):
+        self._name, self._mod = name, None
+
+    def __getattr__(self, attr):
+        if self._mod is None:
+            import importlib
+
+            self._mod = importlib.import_module(self._name)
+        return getattr(self._mod, attr)
+
+
+sc = _Lazy("algorithms.kernels.scoring")
+_motion = _Lazy("algorithms.kernels.motion")
+_tilemaps = _Lazy("algorithms.tilemaps")
 
 REAL_ODOM_WEIGHT = 0.1  # Intel 0.048 m, ACES 0.047 m (docs/graph-slam.md)
 SIM_ODOM_WEIGHT = 10.0  # scene_2 lidar-2d ATE 0.29 m against 2.28 m with 0.1; scene_1 reference 0.40 against 0.47
@@ -163,11 +180,14 @@ class GraphSLAM(Estimator):
         # a simulation's motion model is its true odometry noise, and a matched pose slides along a
         # corridor that the Hessian sees as only weakly constrained: there the odometry weighs more
         self.odom_weight = float(c.odom_weight) if c.odom_weight >= 0 else (REAL_ODOM_WEIGHT if rec else SIM_ODOM_WEIGHT)
-        ang = np.asarray(lid.angles, float)
-        self.ca, self.sa = np.cos(ang), np.sin(ang)
-        B = len(ang)
-        self.bidx = np.unique(np.linspace(0, B - 1, min(c.max_beams, B)).round().astype(np.int64))
-        self.coarse_bidx = self.bidx[::3].copy()
+        def beams(ang):  # what the kernels take of a geometry (a scanner may change it from scan to scan)
+            B = len(ang)
+            bidx = np.unique(np.linspace(0, B - 1, min(c.max_beams, B)).round().astype(np.int64))
+            return np.cos(ang), np.sin(ang), bidx, bidx[::3].copy()
+
+        self.geometry = BeamGeometry(beams)
+        self.setup_angles = lid.angles
+        self.ca, self.sa, self.bidx, self.coarse_bidx = self.geometry.get(lid.angles)
         sigma = c.sigma if c.sigma > 0 else max(lid.range_sigma, res, REAL_SIGMA if rec else 0.0)
         window = int(min(4, max(1, math.ceil(sigma / res - 1e-9))))
         precise = lid.range_sigma < res
@@ -202,7 +222,7 @@ class GraphSLAM(Estimator):
         self.alphas = np.array(c.motion_alphas if len(c.motion_alphas) else setup.motion_alphas, float)
         if self.alphas.shape != (4,) or (self.alphas < 0).any():
             raise GraphSLAMError("motion_alphas needs 4 non-negative numbers (a1, a2, a3, a4)")
-        self.maps = TiledMaps(spec, 1, _logodds(self.free_prob), _logodds(c.occupy_prob))
+        self.maps = _tilemaps.TiledMaps(spec, 1, _logodds(self.free_prob), _logodds(c.occupy_prob))
         self.submaps: list[_Submap] = []
         self.active: list[int] = []  # indices into submaps, oldest first
         # the graph
@@ -219,6 +239,7 @@ class GraphSLAM(Estimator):
         self.est = np.zeros((0, 3))  # the same, as an array (N, 3)
         self.node_frame: list[int] = []
         self.node_scan: list[np.ndarray] = []
+        self.node_beams: list = []
         self.node_odom: list[np.ndarray] = []
         self.node_travel: list[float] = []
         self.node_front: list[np.ndarray] = []  # each node's pose as the front end gave it (before later loops)
@@ -305,8 +326,8 @@ class GraphSLAM(Estimator):
         """The odometry increment's information (3, 3), diagonal, in the frame of its start: from the
         motion model's noise (alphas) with floors."""
         c = self.config
-        rot1, trans, rot2 = decompose(o0, o1)
-        s_r1, s_t, s_r2 = motion_stds(rot1, trans, rot2, self.alphas)
+        rot1, trans, rot2 = _motion.decompose(o0, o1)
+        s_r1, s_t, s_r2 = _motion.motion_stds(rot1, trans, rot2, self.alphas)
         sx = max(s_t, c.odom_min_std_xy)
         sy = max(trans * s_r1, s_t, c.odom_min_std_xy)
         st = max(math.hypot(s_r1, s_r2), c.odom_min_std_theta)
@@ -525,6 +546,10 @@ class GraphSLAM(Estimator):
         self._map_cache = None
         t0 = time.perf_counter()
         self._ranges = ranges = np.ascontiguousarray(frame.ranges, dtype=float)
+        geo = self.geometry.get(self.setup_angles if frame.angles is None else frame.angles)
+        self.ca, self.sa, self.bidx, self.coarse_bidx = geo
+        if len(ranges) != len(self.ca):
+            raise ValueError(f"frame {frame.index}: {len(ranges)} ranges for {len(self.ca)} beam angles")
         i = len(self.node_frame)
         diag = {"updated": True}
         X = gtsam.symbol("x", i)
@@ -560,6 +585,7 @@ class GraphSLAM(Estimator):
         self.est = np.vstack([self.est, pose[None, :]])
         self.node_frame.append(frame.index if frame.index is not None else self.steps - 1)
         self.node_scan.append(ranges)
+        self.node_beams.append(geo[:2])  # the scan's own cosines and sines, for the rebuilt map
         self.node_odom.append(odom.copy())
         self.node_travel.append(self.travel)
         self.node_front.append(pose.copy())
@@ -659,9 +685,9 @@ class GraphSLAM(Estimator):
     def map(self) -> MapEstimate:
         if self._map_cache is None:
             est = self._all_estimates()
-            m = TiledMaps(self.spec, 1, _logodds(self.free_prob), _logodds(self.config.occupy_prob))
+            m = _tilemaps.TiledMaps(self.spec, 1, _logodds(self.free_prob), _logodds(self.config.occupy_prob))
             for k in range(len(self.node_frame)):
-                m.integrate(est[k:k + 1], self.node_scan[k], self.ca, self.sa, self.max_range, self.usable_range,
+                m.integrate(est[k:k + 1], self.node_scan[k], *self.node_beams[k], self.max_range, self.usable_range,
                             self.min_range)
             self._map_cache = m.probability(0)
         return MapEstimate(prob=self._map_cache, spec=self.spec)
