@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .base import Estimator, MapEstimate, ancestral_path, bend_between_updates, optimiser_move, weigh_and_resample
+from .kernels import degeneracy as dg
 from .kernels import scoring as sc
 from .kernels.motion import sample_motion
 from .registry import ESTIMATORS, OPTIMISERS
@@ -74,6 +75,13 @@ PRECISE_WEIGHT_GAIN = 0.3
 # prior, its log-likelihood halved: an end point's distance to the map is the difference of two
 # measurements of that noise (the scan's and the ones that built the map), so its variance is 2 sigma^2
 NOISY_MATCH_PRIOR = 0.5
+# the blind directions of a match (kernels.degeneracy): where the scan's information along a
+# direction is under BLIND_RATIO times the motion model's, the particle's matched pose moves toward
+# its motion-model sample (all the way where the scan says nothing). The normals are lines fitted to
+# each end point's neighbours, BLIND_HALF beams either side within BLIND_GATE m
+BLIND_RATIO = 1.0
+BLIND_HALF = 3
+BLIND_GATE = 0.5
 
 
 def _logodds(p):
@@ -124,6 +132,7 @@ class GridFastSLAM(Estimator):
         loop_accept: float = 0.9  # the search's pose must explain this fraction of the beams by old cells ...
         loop_gain: float = 0.4  # ... this much more than the plain match (the search runs only when the plain match explains under accept - gain) ...
         loop_unique: float = 0.15  # ... and beat the best pose elsewhere (over 4 hits away) by this fraction of the beams
+        blind_ratio: float = -1.0  # keep the motion sample along the directions where the scan's information is under this many times the motion model's (kernels.degeneracy); 0: off; -1: 1 when the matcher seeks the likelihood's mode (match_prior 0), else 0 (its mode has the motion prior already)
         proposal_samples: int = 20
         proposal_draw: str = "auto"  # "gaussian": draw the new pose from the fitted Gaussian; "mode": keep the matched pose (GMapping); "auto": mode for a sensor precise to under a cell
         proposal_sigma: tuple = (0.0, 0.0, 0.01)  # x, y (m; 0: half a cell), theta (rad)
@@ -151,6 +160,8 @@ class GridFastSLAM(Estimator):
                 raise ValueError("proposal_samples and max_beams must be >= 1")
             if self.match_prior < 0 and self.match_prior != -1:
                 raise ValueError(f"match_prior must be >= 0 or -1 (auto), got {self.match_prior}")
+            if self.blind_ratio < 0 and self.blind_ratio != -1:
+                raise ValueError(f"blind_ratio must be >= 0 or -1 (auto), got {self.blind_ratio}")
             if not 0 <= self.loop_min_fraction <= 1:
                 raise ValueError(f"loop_min_fraction must be in [0, 1], got {self.loop_min_fraction}")
             if (self.loop_reach < 0 and self.loop_reach != -1) or self.loop_turn < 0 or self.loop_hit <= 0:
@@ -225,6 +236,9 @@ class GridFastSLAM(Estimator):
         # which the likelihood's mode wanders: there the motion prior picks the point (MAP)
         self.match_prior = float(c.match_prior) if c.match_prior >= 0 else (0.0 if precise else NOISY_MATCH_PRIOR)
         self.mp = mp
+        self.blind_ratio = (float(c.blind_ratio) if c.blind_ratio >= 0
+                            else (BLIND_RATIO if self.match_prior == 0 else 0.0))
+        self.blind_sigma = sigma
         # the matcher's levels: the coarse ones widen the window and sigma (up to match_window
         # cells at the first level, halving per level), the last one is the measurement model
         L = max(1, c.match_levels)
@@ -442,6 +456,14 @@ class GridFastSLAM(Estimator):
                     matched, frac = closed
                     diag["loop_closed"] = True
             ok = frac >= c.match_min_fraction
+            if self.blind_ratio > 0 and not diag.get("loop_closed"):
+                # along what the scan leaves blind, the motion model's sample (not the matcher's
+                # stopping point, not the optimiser's move: the likelihood is flat there)
+                H, _ = dg.scan_information(ranges, self.ca, self.sa, self.bidx, self.mp[sc.MAXR], self.min_range,
+                                           BLIND_HALF, BLIND_GATE, self.blind_sigma)
+                fused, mu = dg.blind_fuse(matched, pred, H, o0, o1, self.alphas, self.blind_ratio, self.lo, self.hi)
+                matched = np.where(ok[:, None], fused, matched)
+                diag["blind"] = float(np.mean(mu < self.blind_ratio))
         else:
             matched, ok = moved, np.zeros(N, dtype=np.bool_)
         z_samp = rng.standard_normal((N, c.proposal_samples, 3))

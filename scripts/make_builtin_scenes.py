@@ -3,7 +3,9 @@
 - scene_1, scene_2: the reference code's maps and control sequences
   (../shared/data/reference-scenes), at 0.1 m per pixel;
 - scene_3: the paper's square medium-scale scene, which has no published map, designed here;
-- pythonrobotics: the landmark demo of PythonRobotics' EKF-SLAM / FastSLAM examples.
+- pythonrobotics: the landmark demo of PythonRobotics' EKF-SLAM / FastSLAM examples;
+- corridor_ring, long_loop: designed here for issue 30 (docs/corridors.md): a ring with a blank
+  corridor longer than lidar-2d's range, driven twice, and a 250 m loop with sparse features.
 
 Landmarks of the image scenes are convex obstacle corners seen from the route, spread out by
 farthest-point sampling.
@@ -186,6 +188,109 @@ controls = [
     (ROOT / "bench" / "builtin" / "scenes" / "pythonrobotics.toml").write_text(text)
 
 
+def _draw_scene(name, width, height, boxes, clear=()):
+    """A white image of width x height metres with grey boxes, then white ``clear`` boxes
+    ((x0, y0, x1, y1) in metres, y up)."""
+    im = Image.new("RGB", (int(round(width / RES)), int(round(height / RES))), "white")
+    dr = ImageDraw.Draw(im)
+    for fill, rects in (((128, 128, 128), boxes), ((255, 255, 255), clear)):
+        for x0, y0, x1, y1 in rects:
+            dr.rectangle([int(round(x0 / RES)), int(round((height - y1) / RES)),
+                          int(round(x1 / RES)) - 1, int(round((height - y0) / RES)) - 1], fill=fill)
+    im.save(ROOT / "bench" / "builtin" / "scenes" / f"{name}.png")
+
+
+def _ring(width, height, wall, corridor):
+    """The outer walls and the central block of a ring corridor ``corridor`` m wide."""
+    w, h, t = width, height, wall
+    inner = t + corridor
+    return [(0, 0, w, t), (0, h - t, w, h), (0, 0, t, h), (w - t, 0, w, h), (inner, inner, w - inner, h - inner)]
+
+
+SCENE_TEMPLATE = '''title = "{title}"
+description = "{description}"
+source = "designed for fastslam-bench (scripts/make_builtin_scenes.py)"
+image = "{name}.png"
+resolution = {res}
+origin = [0.0, 0.0]
+start = [{sx:g}, {sy:g}, 0]  # x (m), y (m), heading (deg)
+landmarks = []
+
+[motion]
+alphas = [0.005, 0.005, 0.01, 0.01]
+
+[sensor]
+default = "lidar-2d"
+
+[route]
+dt = 0.1
+speed = 0.2       # metres per step
+max_turn = 15.0   # degrees per step
+tolerance = 0.3   # metres
+waypoints = {waypoints}
+'''
+
+
+def _write_loop_scene(name, title, description, start, route):
+    text = SCENE_TEMPLATE.format(title=title, description=description, name=name, res=RES, sx=start[0], sy=start[1],
+                                 waypoints=fmt_list(route))
+    (ROOT / "bench" / "builtin" / "scenes" / f"{name}.toml").write_text(text)
+
+
+def write_corridor_ring():
+    """A ring corridor 2.4 m wide round a 51.2 m x 11.2 m block, driven twice. The north side and
+    the short sides have door recesses and pillars; the south corridor is blank on both walls for
+    its whole 51 m, so over its middle 27 m (over 12 m from either end) a 12 m sensor sees two
+    parallel walls and nothing that fixes the position along them."""
+    W, H, t, c = 56.0, 16.0, 0.4, 2.4
+    boxes = _ring(W, H, t, c)
+    hi = H - t - c  # the block's north face
+    clear = []
+    for k, x in enumerate(np.arange(5.0, W - 4.0, 4.5)):
+        if k % 2 == 0:
+            clear.append((x, H - t, x + 1.0, H - 0.1))  # a door recess 0.3 m into the north wall
+        else:
+            boxes.append((x, hi, x + 0.5, hi + 0.4))  # a pillar on the block's north face
+    boxes += [(t, 7.6, t + 0.4, 8.4), (W - t - 0.4, 7.6, W - t, 8.4)]  # one on each short side
+    _draw_scene("corridor_ring", W, H, boxes, clear)
+    m = t + c / 2  # the corridor's centre line
+    corners = [[W - m, m], [W - m, H - m], [m, H - m], [m, m]]
+    _write_loop_scene(
+        "corridor_ring", "Corridor ring: a blank corridor longer than the range, driven twice",
+        "A 2.4 m ring corridor round a 51 m x 11 m block (56 m x 16 m), driven twice counter-clockwise from "
+        "the south-west corner (about 270 m). The north and short sides have door recesses and pillars; the "
+        "south corridor is blank on both walls for 51 m, so over its middle 27 m a 12 m lidar sees two "
+        "parallel walls and nothing along them.",
+        [m + 2.0, m], corners * 2 + [[m + 2.0, m]])
+
+
+def write_long_loop():
+    """One lap of a long rectangular loop (96 m x 30 m, a 3 m corridor) whose walls carry a pillar
+    only every 12-14 m, on alternating walls, and 20 m on past the start: the heading and scale
+    errors of the whole lap meet the start at its end."""
+    W, H, t, c = 96.0, 30.0, 0.4, 3.0
+    boxes = _ring(W, H, t, c)
+    lo, hi = t + c, H - t - c
+    rng = np.random.default_rng(7)
+    for x in np.arange(8.0, W - 8.0, 14.0):  # the long sides
+        dx = float(rng.uniform(-2.0, 2.0))
+        boxes.append((x + dx, t, x + dx + 0.6, t + 0.5))  # a pillar on the outer south wall
+        boxes.append((x - dx + 7.0, hi, x - dx + 7.6, hi + 0.5))  # one on the block's north face
+    for y in np.arange(7.0, H - 7.0, 12.0):  # the short sides
+        boxes.append((W - t - 0.5, y, W - t, y + 0.6))
+        boxes.append((t, y + 5.0, t + 0.5, y + 5.6))
+    _draw_scene("long_loop", W, H, boxes)
+    m = t + c / 2
+    corners = [[W - m, m], [W - m, H - m], [m, H - m], [m, m]]
+    _write_loop_scene(
+        "long_loop", "Long loop: 250 m round a 96 m x 30 m block, sparse features",
+        "One lap of a 3 m corridor round an 89 m x 23 m block (96 m x 30 m), counter-clockwise from the "
+        "south-west corner, and 20 m on past the start (about 270 m). A pillar every 12-14 m on alternating "
+        "walls: the scan always has one in view, but the heading and scale errors of the whole lap meet the "
+        "start at its end.",
+        [m + 2.0, m], corners + [[m + 20.0, m]])
+
+
 if __name__ == "__main__":
     ref = Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT.parent / "shared" / "data" / "reference-scenes"
     (ROOT / "bench" / "builtin" / "scenes").mkdir(exist_ok=True)
@@ -195,4 +300,6 @@ if __name__ == "__main__":
                     "The paper's large-scale scene (53.3 m x 20 m) with a long corridor, from the reference code's scene2.png.", 24)
     write_scene3()
     write_pythonrobotics()
+    write_corridor_ring()
+    write_long_loop()
     print("wrote", sorted(p.name for p in (ROOT / "bench" / "builtin" / "scenes").iterdir()))
