@@ -240,8 +240,8 @@ def _write_loop_scene(name, title, description, start, route):
 def write_corridor_ring():
     """A ring corridor 2.4 m wide round a 51.2 m x 11.2 m block, driven twice. The north side and
     the short sides have door recesses and pillars; the south corridor is blank on both walls for
-    its whole 51 m, so over its middle 27 m (over 12 m from either end) a 12 m sensor sees two
-    parallel walls and nothing that fixes the position along them."""
+    its whole 51 m, so for about 30 m of each lap (tests/data/test_corridor_scenes.py) a 12 m sensor
+    sees two parallel walls and nothing that fixes the position along them."""
     W, H, t, c = 56.0, 16.0, 0.4, 2.4
     boxes = _ring(W, H, t, c)
     hi = H - t - c  # the block's north face
@@ -259,7 +259,7 @@ def write_corridor_ring():
         "corridor_ring", "Corridor ring: a blank corridor longer than the range, driven twice",
         "A 2.4 m ring corridor round a 51 m x 11 m block (56 m x 16 m), driven twice counter-clockwise from "
         "the south-west corner (about 270 m). The north and short sides have door recesses and pillars; the "
-        "south corridor is blank on both walls for 51 m, so over its middle 27 m a 12 m lidar sees two "
+        "south corridor is blank on both walls for 51 m, so for about 30 m of each lap a 12 m lidar sees two "
         "parallel walls and nothing along them.",
         [m + 2.0, m], corners * 2 + [[m + 2.0, m]])
 
