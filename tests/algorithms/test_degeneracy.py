@@ -109,7 +109,6 @@ def test_in_a_blank_corridor_the_along_track_spread_is_the_motion_models(blank_c
     # the motion model's along-track std over the drive: a3 trans^2 per 0.2 m step, 120 steps
     motion = math.sqrt(120 * 0.01 * 0.2 ** 2)
     err = abs(float(np.mean(est.poses[:, 0])) - ds.gt[-1, 0])
-    print(blind, spread, motion, err)
     if blind:
         assert 0.5 * motion <= spread <= 2.0 * motion, (spread, motion)
         assert est.diagnostics["blind"] == 1.0
