@@ -67,10 +67,13 @@ nav:
   - User guide:
       - Datasets: datasets.md
       - Estimators: estimators.md
+      - Graph SLAM (gtsam): graph-slam.md
       - Reports and statistics: reports.md
       - Reproducibility: reproducibility.md
   - Studies:
       - Real-data notes: real-data.md
+      - Robustness (fuzzing, signals): robustness.md
+      - Blind corridors: corridors.md
   - Extending: extending.md
   - Committed reports:
       - Paper suite: reports/paper/README.md
