@@ -487,6 +487,8 @@ class GridFastSLAM(Estimator):
                     diag["loop_closed"] = True
             ok = frac >= c.match_min_fraction
             if self.blind_ratio > 0 and not diag.get("loop_closed"):
+                from .kernels import degeneracy as dg
+
                 # along what the scan leaves blind, the motion model's sample (not the matcher's
                 # stopping point, not the optimiser's move: the likelihood is flat there)
                 H, _ = dg.scan_information(ranges, self.ca, self.sa, self.bidx, self.mp[sc.MAXR], self.min_range,

@@ -72,4 +72,4 @@ def cache_keyed_on_sources(folder):
 
 
 with cache_keyed_on_sources(_Path(__file__).parent) as CACHE_DIR:
-    from . import landmarks, motion, raycast, resample, scoring, tilemap  # noqa: F401,E402
+    from . import degeneracy, landmarks, loopsearch, motion, raycast, resample, scoring, tilemap  # noqa: F401,E402
