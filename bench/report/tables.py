@@ -243,11 +243,21 @@ def failures_table(df) -> pd.DataFrame:
     if bad.empty:
         return pd.DataFrame()
     cols = ["status", "run", "dataset", "seed", "error"]
+    gone = bad["error"].fillna("").astype(str).str.startswith("log not available")
+    rows = []
+    for ds, g in bad[gone].groupby("dataset", sort=True):  # one row per public log that could not be had
+        rows.append({"status": "skipped", "run": f"all {len(g)} runs", "dataset": ds, "seed": "",
+                     "error": f"log not available here: fetch it with `fastslam-bench data fetch {ds}`, or set "
+                              "FASTSLAM_BENCH_DATA to a mirror, and run the suite again"})
+    bad = bad[~gone]
     t = bad[[c for c in cols if c in bad]].copy()
     t["status"] = t["status"].map(lambda s: f"FAILED ({s})" if s in ("failed", "timeout") else s)
     t["error"] = t["error"].fillna("").map(lambda s: str(s)[:160])
     # in the order of the runs, not of the store's folder listing: a rerun renders the same table
-    return t.sort_values([c for c in ("status", "run", "dataset", "seed") if c in t], kind="stable").reset_index(drop=True)
+    t = t.sort_values([c for c in ("status", "run", "dataset", "seed") if c in t], kind="stable")
+    if rows:
+        t = pd.concat([pd.DataFrame(rows), t], ignore_index=True)
+    return t.reset_index(drop=True)
 
 
 def real_table(df):

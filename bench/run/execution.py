@@ -139,10 +139,12 @@ def execute(spec, threads: int | None = None, plugins: tuple = (), dataset=None)
         rec["status"] = "timeout"
         rec["error"] = str(e)
     except Exception as e:  # recorded, never raised: the suite goes on
-        if isinstance(e.__context__, KeyboardInterrupt) or isinstance(e.__cause__, KeyboardInterrupt):
+        from bench.run.signals import Interrupted, raised
+
+        if raised() is not None or isinstance(e.__cause__ or e.__context__, KeyboardInterrupt):
             # an interrupt that arrived inside a compiled kernel comes back wrapped (SystemError):
             # it is the user's interrupt, not the run's failure
-            raise KeyboardInterrupt from None
+            raise Interrupted(raised() or 2) from None
         rec["status"] = "failed"
         rec["error"] = f"{type(e).__name__}: {e}".splitlines()[0][:500]
         payload["traceback"] = traceback.format_exc()

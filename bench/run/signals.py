@@ -31,7 +31,14 @@ def _handler(signum, frame):
     if _state["critical"]:
         _state["pending"] = signum
         return
+    _state["raised"] = signum  # an interrupt raised inside a compiled kernel comes back as another error
     raise Interrupted(signum)
+
+
+def raised() -> int | None:
+    """The signal this process's handler turned into ``Interrupted``, if any (numba returns an
+    interrupt that lands inside a kernel as a SystemError: the caller re-raises it as this)."""
+    return _state.get("raised")
 
 
 @contextmanager
@@ -41,6 +48,7 @@ def handling():
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    _state["raised"] = None
     old = {s: signal.signal(s, _handler) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield

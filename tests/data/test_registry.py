@@ -239,7 +239,7 @@ def test_a_suite_skips_a_log_it_cannot_get_and_runs_it_once_it_can(aces_mirror, 
     row = df[df["dataset"] == "fr079"].iloc[0]
     assert row["status"] == "skipped" and row["error"].startswith("log not available: fr079:")
     report = (out / "report" / "README.md").read_text()
-    assert "log not available: fr079" in report
+    assert "all 1 runs" in report and "fastslam-bench data fetch fr079" in report
     # the next run tries the missing log again (it is not counted as done), the finished one is kept
     bag = os.urandom(10)
     aces_mirror.expect_request("/bag/fr079.orig.bag").respond_with_data(bag)
