@@ -195,17 +195,16 @@ def read_rosbag(path, scan_topic: str | None = None, odom_topic: str | None = No
         reader.close()
     if not scans:
         raise DatasetError(located(path, None, "the bag holds no laser scans"))
-    arrival = True
-    if arrival:  # a ROS 1 bag: its messages in the order they were written (received), not by stamp
-        so = sorted(range(len(scans)), key=scan_keys.__getitem__)
-        scans, stamps, geoms = [scans[k] for k in so], [stamps[k] for k in so], [geoms[k] for k in so]
-        scan_keys = [scan_keys[k] for k in so]
-        oo = sorted(range(len(odo_t)), key=odo_keys.__getitem__)
-        odo_t, odo_p, odo_keys = [odo_t[k] for k in oo], [odo_p[k] for k in oo], [odo_keys[k] for k in oo]
-        import bisect
+    # the messages in the order they were written (received; a ROS 2 bag: its reader's order), not by stamp
+    so = sorted(range(len(scans)), key=scan_keys.__getitem__)
+    scans, stamps, geoms = [scans[k] for k in so], [stamps[k] for k in so], [geoms[k] for k in so]
+    scan_keys = [scan_keys[k] for k in so]
+    oo = sorted(range(len(odo_t)), key=odo_keys.__getitem__)
+    odo_t, odo_p, odo_keys = [odo_t[k] for k in oo], [odo_p[k] for k in oo], [odo_keys[k] for k in oo]
+    import bisect
 
-        before = np.array([bisect.bisect_left(odo_keys, key) - 1 for key in scan_keys], np.int64)
-        held = [odo_p[b] if b >= 0 else None for b in before]
+    before = np.array([bisect.bisect_left(odo_keys, key) - 1 for key in scan_keys], np.int64)
+    held = [odo_p[b] if b >= 0 else None for b in before]
     t = np.array(stamps, float)
     check_values(path, "scan stamps", t, MAX_TIME_S, "s")
     n, amin, ainc, rmin, rmax = geom
@@ -237,7 +236,7 @@ def read_rosbag(path, scan_topic: str | None = None, odom_topic: str | None = No
         odom = np.array([h if h is not None else first for h in held], float)
     elif odom_at in ("interpolate", "latest"):
         odom = _interp_pose(ot, op, t)
-        if arrival and odo_t and len(odo_t) > 1:
+        if odo_t and len(odo_t) > 1:
             # between the two odometry messages received around the scan whose stamps bracket it, as
             # the CARMEN reader takes a laser line's: a stamp that jumps back (a clock set back on
             # the logging host) does not mix odometry from before and after the jump
