@@ -274,6 +274,16 @@ def _run_dask(todo, address, record, plugins):
         for f in as_completed(futs):
             rid, spec = index[f.key]
             record(rid, spec, f.result())
+    except BaseException:
+        # an interrupt (or any error) here: the cluster must not go on computing runs nobody will
+        # store; cancel what has not finished (a run already stored is kept)
+        pending = [f for f in futs if not f.done()]
+        if pending:
+            try:
+                client.cancel(pending, force=True)
+            except Exception:  # pragma: no cover - the scheduler is gone already
+                pass
+        raise
     finally:
         if not hasattr(address, "submit"):
             client.close()

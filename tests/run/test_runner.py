@@ -163,6 +163,35 @@ def test_dask_path_gives_the_same_results_as_the_local_path(tiny_suite, tmp_path
         assert ta == tb
 
 
+@pytest.mark.slow
+def test_an_interrupt_cancels_the_clusters_pending_runs(tiny_suite, tmp_path, monkeypatch):
+    """Interrupted while it waits on a dask cluster, ``run`` keeps the stored runs and cancels the
+    others on the cluster, so its workers do not go on computing runs nobody will store."""
+    from distributed import Client, LocalCluster
+
+    from bench.run import store as store_mod
+
+    specs = load_suite(tiny_suite).runs
+    real_write = store_mod.ResultStore.write
+    calls = []
+
+    def write_then_interrupt(self, *a, **kw):
+        real_write(self, *a, **kw)
+        calls.append(1)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(store_mod.ResultStore, "write", write_then_interrupt)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cl, Client(cl) as client:
+        with pytest.raises(KeyboardInterrupt):
+            run_specs(specs, tmp_path / "dask", scheduler=client, progress=False)
+        left = client.run_on_scheduler(
+            lambda dask_scheduler: sorted(k for k, t in dask_scheduler.tasks.items()
+                                          if str(k).startswith("fsb-") and t.state in ("waiting", "processing", "queued", "no-worker")))
+        assert left == []
+    assert calls == [1]
+    assert len(load_results(tmp_path / "dask")) == 1  # the run stored before the interrupt is kept
+
+
 def test_skipped_runs_state_the_reason(tmp_path, shared_data):
     from bench.run import execute
     from bench.run.specs import DataSpec, RunSpec
