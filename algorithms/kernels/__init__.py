@@ -54,7 +54,9 @@ def cache_keyed_on_sources(folder):
         yield None
         return
     root = _Path(folder) / "__pycache__"
-    path = root / f"{CACHE_PREFIX}{source_hash(folder)}"
+    from ._jit import PARALLEL
+
+    path = root / f"{CACHE_PREFIX}{source_hash(folder)}{'-parallel' if PARALLEL else ''}"
     now = _time.time()
     for old in root.glob(f"{CACHE_PREFIX}*"):
         try:

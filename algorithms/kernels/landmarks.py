@@ -9,6 +9,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from ._jit import PARALLEL
+
 from .motion import _wrap
 
 
@@ -67,7 +69,7 @@ def _init_landmark(x, y, th, z_r, z_b, qr, qb, mu_l, sig_l):
     sig_l[1, 1] = g10 * g10 * qr + g11 * g11 * qb
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=PARALLEL)
 def update_landmarks(poses, mu, sig, seen, count, sightings, qr, qb, log_p_new, ml_assoc, gate_log):
     """EKF-update each particle's landmarks with the sightings; returns log weight increments (N,).
 
@@ -147,7 +149,7 @@ def update_landmarks(poses, mu, sig, seen, count, sightings, qr, qb, log_p_new, 
     return out
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=PARALLEL)
 def score_landmark_poses(poses, owners, mu, sig, seen, count, sightings, qr, qb, ml_assoc):
     """Fitness of M poses against owners' landmark maps: (sum of P(z_k), log-lik) over the
     sightings of known landmarks (by id, or by maximum likelihood with ``ml_assoc``)."""

@@ -17,10 +17,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from ._jit import PARALLEL
+
 from .tilemap import LOGODDS, STAMP, TILE_MASK, TILE_SHIFT
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=PARALLEL)
 def old_mask(pool, table, p, i0, j0, h, w, rows, cols, oldest):
     """uint8 (h, w): 1 where cell (i0 + a, j0 + b) of particle p is occupied and was first hit at a
     stamp below ``oldest``; cells outside the map are 0."""
@@ -84,7 +86,7 @@ def old_fraction(pool, table, p, x, y, th, ranges, ca, sa, bidx, ox, oy, res, ro
     return n, v
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=PARALLEL)
 def correlate(near, i0, j0, ox, oy, res, x, y, th, ranges, ca, sa, bidx, max_range, min_range, reach, stride,
               turn_step, turns):
     """Hit counts (2 turns + 1, 2 reach + 1, 2 reach + 1) int32 of the scan from (x, y, th) turned by

@@ -19,6 +19,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from ._jit import PARALLEL
+
 VAR_FLOOR_ROT = 1e-6
 VAR_FLOOR_TRANS = 1e-6
 SPOT_TURN = 0.02  # m: an increment shorter than this is a turn on the spot (see the module notes)
@@ -60,7 +62,7 @@ def motion_stds(rot1, trans, rot2, alphas):
     return s_r1, s_t, s_r2
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=PARALLEL)
 def sample_motion(poses, o0, o1, alphas, noise):
     """Propagate poses (N, 3) by the odometry increment o0 -> o1 with standard-normal ``noise`` (N, 3)."""
     rot1, trans, rot2 = decompose(o0, o1)

@@ -4,6 +4,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from ._jit import PARALLEL
+
 
 @njit(cache=True, inline="always")
 def dda_init(px, py, ca, sa):
@@ -71,7 +73,7 @@ def _cast_one(occ, ox, oy, res, x, y, ca, sa, max_range):
             return t * res
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=PARALLEL)
 def raycast(occ, ox, oy, res, poses, angles, max_range):
     """Ranges (P, B) from each pose (P, 3) along each beam angle (B,) in the robot frame.
 

@@ -18,6 +18,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from ._jit import PARALLEL
+
 from .motion import _wrap, decompose, log_motion_density, motion_stds
 from .raycast import dda_init, dda_step
 from .tilemap import HITS, LOGODDS, STAMP, SUM_X, SUM_Y, TILE_MASK, TILE_SHIFT, tile_get
@@ -202,7 +204,7 @@ def score_one(pool, table, p, x, y, th, ranges, ca, sa, bidx, mp, want_log=True)
     return ll, sp, matched, valid
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=PARALLEL)
 def score_poses(pool, table, owners, poses, ranges, ca, sa, bidx, mp, want_log=True):
     """Score M poses (M, 3), pose m in the map of particle ``owners[m]``.
 
@@ -305,7 +307,7 @@ def _levels(pool, table, p, bx, by, bt, ranges, ca, sa, bidx, coarse_bidx, level
     return bx, by, bt, bl, bm, bv
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=PARALLEL)
 def scan_match(pool, table, start, ranges, ca, sa, bidx, coarse_bidx, level_mp, step_xy, step_th, levels, max_iter,
                lo, hi, prev, o0, o1, alphas, ll_gain, loop_mp, loop_iter, loop_min_frac, loop_ratio):
     """Hill-climbing scan matcher (as GMapping's): from each start pose (N, 3) try +-step in x, y
@@ -384,7 +386,7 @@ def _chol3(a, L):
                 L[i, j] = s / L[j, j]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=PARALLEL)
 def gaussian_proposal(pool, table, prev, matched, ok, fallback, z_samp, z_new, prop_sigma,
                       ranges, ca, sa, bidx, mp, o0, o1, alphas, lo, hi, at_mode=False):
     """FastSLAM 2.0 / GMapping proposal around the matched pose.

@@ -23,6 +23,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from ._jit import PARALLEL
+
 from .raycast import dda_init
 
 TILE_SHIFT = 4
@@ -49,7 +51,7 @@ def _beam_length(r, max_range, usable_range):
     return r, True
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=PARALLEL)
 def mark_cow(table, refcnt, poses, ranges, ca, sa, ox, oy, res, rows, cols, max_range,
              usable_range, min_range, need):
     """Set need[p, ti, tj] where particle p's scan touches a tile it does not own alone.
@@ -125,7 +127,7 @@ def _plan_cow(table, refcnt, need, free_stack, nfree, src, dst):
     return n, nfree
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=PARALLEL)
 def _copy_tiles(pool, src, dst, n):
     for k in prange(n):
         pool[dst[k]] = pool[src[k]]
@@ -141,7 +143,7 @@ def assign_cow(pool, table, refcnt, need, free_stack, nfree, total):
     return nfree
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=PARALLEL)
 def integrate_scans(pool, table, refcnt, poses, ranges, ca, sa, ox, oy, res, rows, cols, max_range,
                     usable_range, min_range, l_free, l_occ, l_min, l_max, stamp=0.0):
     """Add one scan to each particle's grid at its pose: free cells along beams, the hit cell; a
@@ -238,7 +240,7 @@ def resample_tables(table, refcnt, idx, free_stack, nfree):
     return new, nfree
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=PARALLEL)
 def dense_of(pool, table, p, rows, cols, channel=LOGODDS):
     """One channel of particle p's grid (rows, cols) as a dense float32 array (default: log-odds)."""
     out = np.empty((rows, cols), dtype=np.float32)

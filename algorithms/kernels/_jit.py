@@ -1,0 +1,12 @@
+"""How the kernels are compiled: serial (the default) or threaded over particles and poses.
+
+Serial kernels compile in a third of the time (numba's parallel lowering compiles every ``prange``
+loop body again as a threaded ufunc) and spend less CPU per run: a suite already keeps every core
+busy with one run per worker, and there threads only add their own overhead. A single long run on
+a many-core machine finishes sooner threaded: set ``FASTSLAM_BENCH_PARALLEL=1`` before the first
+import (its compiled kernels are cached apart). The results are the same either way: every
+threaded loop writes one particle's (or pose's) own rows.
+"""
+import os
+
+PARALLEL = os.environ.get("FASTSLAM_BENCH_PARALLEL", "").strip().lower() in ("1", "true", "yes", "on")
