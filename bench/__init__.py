@@ -21,6 +21,11 @@ SCENES = PROJECT_ROOT / "scenes" if PROJECT_ROOT is not None else Path(__file__)
 SUITES = Path(__file__).resolve().parent / "suites"
 
 
+def scenes_dir() -> Path:
+    """The scene folder: ``$FASTSLAM_BENCH_SCENES``, else the built-in scenes."""
+    return Path(_os.environ.get("FASTSLAM_BENCH_SCENES", SCENES))
+
+
 def user_cache() -> Path:
     """Where simulated datasets are cached: ``$FASTSLAM_BENCH_CACHE``, a checkout's datasets/cache, or
     the user's cache folder (``$XDG_CACHE_HOME/fastslam-bench``) for an installed copy."""

@@ -27,13 +27,22 @@ def _print_table(rows: list[dict], as_json: bool, keys=None):
 
 
 # ----------------------------------------------------------------------------- scenes and data
-def cmd_scenes(args):
+def _scene_rows():
     from bench.data.scene import list_scenes, load_scene
 
     rows = []
     for name in list_scenes():
         s = load_scene(name).summary()
         rows.append({k: s[k] for k in ("name", "width_m", "height_m", "resolution_m", "steps", "path_length_m", "landmarks", "title")})
+    return rows
+
+
+def cmd_scenes(args):
+    from bench import scenes_dir
+    from bench.listing_cache import cached_listing, content_key, scene_files
+
+    folder = scenes_dir()
+    rows = cached_listing("scenes", content_key(scene_files(folder), [folder]), _scene_rows)
     _print_table(rows, args.json)
 
 
@@ -206,12 +215,21 @@ _EXTRA_PARSERS = [_extra]
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    from algorithms.registry import RegistryError  # after parsing: --help loads no estimator
-
     try:
         rc = args.func(args)
         return int(rc or 0)
-    except (BenchError, RegistryError) as e:
+    except BrokenPipeError:  # the reader of our output went away (| head): nothing more to say
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:
+            pass
+        return 0
+    except Exception as e:
+        # a registry error can only come from a command that loaded the registry: the describing
+        # commands never import it (not even to name the class caught here)
+        registry = sys.modules.get("algorithms.registry")
+        if not (isinstance(e, BenchError) or (registry is not None and isinstance(e, registry.RegistryError))):
+            raise
         if os.environ.get("FASTSLAM_BENCH_DEBUG"):
             raise
         print(f"fastslam-bench: error: {e}", file=sys.stderr)
@@ -219,12 +237,6 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("fastslam-bench: interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:  # the reader of our output went away (| head): nothing more to say
-        try:
-            sys.stdout = open(os.devnull, "w")
-        except OSError:
-            pass
-        return 0
 
 
 if __name__ == "__main__":

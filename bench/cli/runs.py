@@ -20,10 +20,9 @@ def _plugins(args):
     return tuple(getattr(args, "plugin", None) or [])
 
 
-def cmd_estimators(args):
+def _estimator_rows():
     from algorithms import ESTIMATORS, OPTIMISERS
 
-    _plugins(args)
     rows = []
     for kind, reg in (("estimator", ESTIMATORS), ("optimiser", OPTIMISERS)):
         for e in reg.entries():
@@ -32,6 +31,17 @@ def cmd_estimators(args):
                 "needs": sorted(getattr(e.cls, "needs", [])) if kind == "estimator" else [],
                 "params": {k: (list(v) if isinstance(v, tuple) else v) for k, v in e.defaults().items()},
             })
+    return json.loads(json.dumps(rows, default=str))  # as the cache gives them back
+
+
+def cmd_estimators(args):
+    if getattr(args, "plugin", None):  # a plugin file is imported every time: no cache
+        _plugins(args)
+        rows = _estimator_rows()
+    else:  # the built-ins and the installed packages' entry points: answered from the listing cache
+        from bench.listing_cache import cached_listing, content_key, estimator_files, import_path_folders
+
+        rows = cached_listing("estimators", content_key(estimator_files(), import_path_folders()), _estimator_rows)
     if args.json:
         print(json.dumps(rows, indent=2, default=str))
         return

@@ -15,7 +15,7 @@ import numpy as np
 
 from algorithms.types import MapSpec, wrap_angle
 
-from bench import SCENES
+from bench import scenes_dir  # noqa: F401  (where the scenes are; used here and by callers)
 from bench.errors import SceneError, located, read_toml, resolve_named_toml
 
 SCENE_KEYS = {"title", "description", "image", "size", "resolution", "origin", "start", "landmarks",
@@ -27,10 +27,6 @@ SENSOR_KEYS = {"default", "landmark_range", "landmark_fov", "landmark_range_sigm
 
 DEFAULT_ALPHAS = (0.005, 0.005, 0.01, 0.01)
 MAX_SCENE_NUMBER = 1.0e6  # every number of a scene file (metres, radians, steps): bench.data.safe_io's bound
-
-
-def scenes_dir() -> Path:
-    return Path(os.environ.get("FASTSLAM_BENCH_SCENES", SCENES))
 
 
 @dataclass

@@ -74,3 +74,35 @@ def test_a_run_command_still_loads_the_kernels():
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=600)
     assert p.returncode == 0, p.stderr
     assert p.stdout.split()[-3:] == ["0", "True", "True"]
+
+
+def test_asked_again_the_listings_load_not_even_numpy_or_the_estimators(tmp_path, monkeypatch):
+    monkeypatch.setenv("FASTSLAM_BENCH_CACHE", str(tmp_path / "cache"))
+    for argv in (("scenes", "--json"), ("estimators", "--json")):
+        first = _run(*argv, extra=("numpy", "algorithms"))
+        again = _run(*argv, extra=("numpy", "algorithms"))
+        assert "numpy" in first["loaded"]  # computed the first time (so the probe sees the import)
+        assert again["loaded"] == [], f"fastslam-bench {' '.join(argv)} imported {again['loaded']} from a warm cache"
+        assert json.loads(again["out"]) == json.loads(first["out"])
+
+
+def test_a_changed_scene_folder_is_listed_afresh(tmp_path, monkeypatch):
+    import shutil
+
+    from bench import SCENES
+
+    folder = tmp_path / "scenes"
+    folder.mkdir()
+    for f in ("scene_1.toml", "scene_1.png"):
+        shutil.copy(SCENES / f, folder / f)
+    monkeypatch.setenv("FASTSLAM_BENCH_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("FASTSLAM_BENCH_SCENES", str(folder))
+    names = lambda: [r["name"] for r in json.loads(_run("scenes", "--json")["out"])]  # noqa: E731
+    assert names() == ["scene_1"]
+    shutil.copy(folder / "scene_1.toml", folder / "copy.toml")
+    assert names() == ["copy", "scene_1"]
+    text = (folder / "copy.toml").read_text()
+    assert 'title = "' in text
+    (folder / "copy.toml").write_text(text.replace('title = "', 'title = "Edited: ', 1))
+    rows = {r["name"]: r for r in json.loads(_run("scenes", "--json")["out"])}
+    assert rows["copy"]["title"].startswith("Edited: ") and not rows["scene_1"]["title"].startswith("Edited")
