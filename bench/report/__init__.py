@@ -12,21 +12,35 @@ import matplotlib
 
 matplotlib.use("Agg")  # before any submodule imports pyplot: reports render without a display
 
-from bench.report.document import Doc, _suite_heading, real_section, render_report  # noqa: E402
-from bench.report.figures import (fig_degeneration, fig_maps_and_paths, fig_noise, fig_noise_curves, fig_real_ess,  # noqa: E402
-                      fig_real_maps, fig_sweep_deviation, fig_sweep_maps, fig_time_vs_n, fig_xy)
-from bench.report.inputs import collect, save_compact  # noqa: E402
-from bench.report.reference import GMAPPING_30, PAPER_TABLE1, PUBLISHED_REAL  # noqa: E402
-from bench.report.stats import (ALPHA, VERDICT_RULE, degradation_slopes, fmt_ci, interaction_verdict, mean_ci, paired,  # noqa: E402
-                    rank_biserial, verdict, wilcoxon)
-from bench.report.style import CORRECTED, ESTIMATORS_ORDER, FASTSLAM_VARIANTS, LABELS, REAL_ESTIMATORS, colour, label  # noqa: E402
-from bench.report.tables import (ACCURACY_COLUMNS, NOISE_COLUMNS, accuracy_table, claims, comparisons, failures_table,  # noqa: E402
-                     noise_claims, real_table, table1)
+# name -> the submodule that defines it; loaded on first use, so that drawing one run's map.png
+# (bench.report.plots) does not import the statistics (scipy) and the tables (pandas) as well
+_WHERE = {
+    "document": ("Doc", "_suite_heading", "real_section", "render_report"),
+    "figures": ("fig_degeneration", "fig_maps_and_paths", "fig_noise", "fig_noise_curves", "fig_real_ess",
+                "fig_real_maps", "fig_sweep_deviation", "fig_sweep_maps", "fig_time_vs_n", "fig_xy"),
+    "inputs": ("collect", "save_compact"),
+    "reference": ("GMAPPING_30", "PAPER_TABLE1", "PUBLISHED_REAL"),
+    "stats": ("ALPHA", "VERDICT_RULE", "degradation_slopes", "fmt_ci", "interaction_verdict", "mean_ci", "paired",
+              "rank_biserial", "verdict", "wilcoxon"),
+    "style": ("CORRECTED", "ESTIMATORS_ORDER", "FASTSLAM_VARIANTS", "LABELS", "REAL_ESTIMATORS", "colour", "label"),
+    "tables": ("ACCURACY_COLUMNS", "NOISE_COLUMNS", "accuracy_table", "claims", "comparisons", "failures_table",
+               "noise_claims", "real_table", "table1"),
+}
+_MODULE_OF = {name: mod for mod, names in _WHERE.items() for name in names}
 
-__all__ = ["render_report", "Doc", "collect", "save_compact", "accuracy_table", "table1", "comparisons", "claims",
-           "noise_claims", "failures_table", "real_table", "real_section", "mean_ci", "fmt_ci", "paired", "wilcoxon",
-           "verdict", "rank_biserial", "degradation_slopes", "interaction_verdict", "VERDICT_RULE", "ALPHA", "colour",
-           "label", "LABELS", "FASTSLAM_VARIANTS", "CORRECTED", "ESTIMATORS_ORDER", "REAL_ESTIMATORS", "PAPER_TABLE1",
-           "PUBLISHED_REAL", "GMAPPING_30", "ACCURACY_COLUMNS", "NOISE_COLUMNS", "fig_degeneration", "fig_maps_and_paths",
-           "fig_noise", "fig_noise_curves", "fig_real_ess", "fig_real_maps", "fig_sweep_deviation", "fig_sweep_maps",
-           "fig_time_vs_n", "fig_xy"]
+__all__ = sorted(n for n in _MODULE_OF if not n.startswith("_"))
+
+
+def __getattr__(name):
+    mod = _MODULE_OF.get(name)
+    if mod is None:
+        raise AttributeError(f"module 'bench.report' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(f"bench.report.{mod}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_MODULE_OF))

@@ -45,7 +45,7 @@ def warm_up(specs=None, announce: bool = False):
     _WARM.update(todo)
     from algorithms import ESTIMATORS
 
-    from bench.data.simulate import simulate
+    from bench.data.simulate import dataset_for
 
     def warn(what, e):  # a run's own errors are recorded by the run; here only say what it costs
         print(f"warning: warm-up of {what} failed ({type(e).__name__}: {e}); its first run's time includes "
@@ -62,7 +62,7 @@ def warm_up(specs=None, announce: bool = False):
     t0 = time.perf_counter()
     try:
         try:
-            ds = simulate("scene_1", seed=0, sensor="sparse").truncated(4)
+            ds = dataset_for("scene_1", seed=0, sensor="sparse").truncated(4)  # cached after the first time
         except Exception as e:  # noqa: BLE001 - a warm-up never stops a benchmark
             warn("the kernels", e)
             return
