@@ -108,7 +108,8 @@ def test_real_log_cost_per_processed_scan_at_a_loop(benchmark, shared_data):
 def test_step_cost_on_a_quiet_and_a_busy_machine(benchmark, threads, busy):
     """One scene_1 update (30 particles) with 1 or 2 numba threads, alone or beside a process that
     keeps one core busy: with OMP_WAIT_POLICY=PASSIVE (set by the package) two threads must not
-    fall far behind one thread when a core is taken."""
+    fall far behind one thread when a core is taken. The kernels use threads only when compiled
+    with ``FASTSLAM_BENCH_PARALLEL=1`` (docs/reproducibility.md); serial, both cases run one."""
     import subprocess
     import sys
 
