@@ -141,10 +141,12 @@ def _nearest_d2(pool, table, p, ci, cj, fx, fy, w, rows, cols, ux, uy, subcell, 
 
 
 @njit(cache=True, fastmath=True)
-def score_one(pool, table, p, x, y, th, ranges, ca, sa, bidx, mp, want_log=True):
+def score_one(pool, table, p, x, y, th, ranges, ca, sa, bidx, mp, want_log):
     """(log-likelihood, sum of per-beam probabilities, matched beams, valid beams) of one pose.
 
-    With ``want_log`` False the log-likelihood is not computed (returned as 0)."""
+    With ``want_log`` 0.0 the log-likelihood is not computed (returned as 0). It is a float, never
+    a bool or a default: every caller then gets the one compiled version (a literal ``False``, a
+    bool variable and an omitted argument were three, each compiled in full)."""
     ox, oy, res = mp[OX], mp[OY], mp[RES]
     rows, cols = int(mp[ROWS]), int(mp[COLS])
     max_range, min_range = mp[MAXR], mp[MINR]
@@ -163,6 +165,7 @@ def score_one(pool, table, p, x, y, th, ranges, ca, sa, bidx, mp, want_log=True)
     matched = 0
     valid = 0
     beam = mp[MODEL] == MODEL_BEAM
+    want = want_log != 0.0
     for kk in range(bidx.shape[0]):
         k = bidx[kk]
         r = ranges[k]
@@ -191,7 +194,7 @@ def score_one(pool, table, p, x, y, th, ranges, ca, sa, bidx, mp, want_log=True)
                 pr = z_hit * np.exp(-best * res * res * inv2s2) + z_rand
             else:
                 pr = z_rand  # the field's limit for an obstacle far away
-        if want_log:
+        if want:
             # one log per many beams: the running product stays far from underflow (pr >= z_rand
             # in the field model; renormalised well before the double range ends otherwise)
             prod *= pr
@@ -199,7 +202,7 @@ def score_one(pool, table, p, x, y, th, ranges, ca, sa, bidx, mp, want_log=True)
                 ll += np.log(prod)
                 prod = 1.0
         sp += pr
-    if want_log:
+    if want:
         ll += np.log(prod)
     return ll, sp, matched, valid
 
@@ -215,7 +218,7 @@ def score_poses(pool, table, owners, poses, ranges, ca, sa, bidx, mp, want_log=T
     fr = np.empty(M)
     for m in prange(M):
         a, b, c, v = score_one(pool, table, owners[m], poses[m, 0], poses[m, 1], poses[m, 2],
-                               ranges, ca, sa, bidx, mp, want_log)
+                               ranges, ca, sa, bidx, mp, 1.0 if want_log else 0.0)
         ll[m] = a
         sp[m] = b
         fr[m] = c / v if v > 0 else 0.0
@@ -265,7 +268,7 @@ def _climb(pool, table, p, bx, by, bt, bl, bm, bv, ranges, ca, sa, use, mp, sxy,
             else:
                 t = _wrap(t - sth)
             xc, yc = _clamp_pose(x, y, lo, hi)
-            a_, l, m, v = score_one(pool, table, p, xc, yc, t, ranges, ca, sa, use, mp, use_prior)
+            a_, l, m, v = score_one(pool, table, p, xc, yc, t, ranges, ca, sa, use, mp, 1.0 if use_prior else 0.0)
             if use_prior:
                 pose[0] = xc
                 pose[1] = yc
@@ -294,7 +297,7 @@ def _levels(pool, table, p, bx, by, bt, ranges, ca, sa, bidx, coarse_bidx, level
         use = bidx if lvl == levels - 1 else coarse_bidx
         mp = level_mp[lvl]
         if lvl == 0 or lvl == levels - 1 or level_mp[lvl, WIN] != level_mp[lvl - 1, WIN]:
-            a_, bl, bm, bv = score_one(pool, table, p, bx, by, bt, ranges, ca, sa, use, mp, use_prior)
+            a_, bl, bm, bv = score_one(pool, table, p, bx, by, bt, ranges, ca, sa, use, mp, 1.0 if use_prior else 0.0)
             if use_prior:
                 pose[0] = bx
                 pose[1] = by
@@ -350,7 +353,7 @@ def scan_match(pool, table, start, ranges, ca, sa, bidx, coarse_bidx, level_mp, 
                                          step_xy, step_th, levels, max_iter, lo, hi, ll_gain, prev[p], pose,
                                          rot1, trans, rot2, s_r1, s_t, s_r2)
         if loop:
-            _, l0, m0, v0 = score_one(pool, table, p, sx, sy, st, ranges, ca, sa, coarse_bidx, loop_mp, False)
+            _, l0, m0, v0 = score_one(pool, table, p, sx, sy, st, ranges, ca, sa, coarse_bidx, loop_mp, 0.0)
             if m0 > 0:
                 lx, ly, lt, _, m1, v1 = _climb(pool, table, p, sx, sy, st, l0, m0, v0, ranges, ca, sa, coarse_bidx,
                                                loop_mp, step_xy, step_th, loop_iter, lo, hi, 0.0, prev[p], pose,
@@ -359,8 +362,8 @@ def scan_match(pool, table, start, ranges, ca, sa, bidx, coarse_bidx, level_mp, 
                     cx, cy, ct, cl, cm, cv = _levels(pool, table, p, lx, ly, lt, ranges, ca, sa, bidx, coarse_bidx,
                                                      level_mp, step_xy, step_th, levels, max_iter, lo, hi, ll_gain,
                                                      prev[p], pose, rot1, trans, rot2, s_r1, s_t, s_r2)
-                    _, old_b, mb, _ = score_one(pool, table, p, bx, by, bt, ranges, ca, sa, bidx, fine_old, False)
-                    _, old_c, mc, vc = score_one(pool, table, p, cx, cy, ct, ranges, ca, sa, bidx, fine_old, False)
+                    _, old_b, mb, _ = score_one(pool, table, p, bx, by, bt, ranges, ca, sa, bidx, fine_old, 0.0)
+                    _, old_c, mc, vc = score_one(pool, table, p, cx, cy, ct, ranges, ca, sa, bidx, fine_old, 0.0)
                     if old_c > old_b and mc >= loop_min_frac * vc and loop_ratio * mb < mc:
                         bx, by, bt, bl, bm, bv = cx, cy, ct, cl, cm, cv
         out[p, 0] = bx
@@ -425,7 +428,7 @@ def gaussian_proposal(pool, table, prev, matched, ok, fallback, z_samp, z_new, p
     for p in prange(N):
         if not ok[p]:
             x, y, t = fallback[p, 0], fallback[p, 1], fallback[p, 2]
-            l, _, _, _ = score_one(pool, table, p, x, y, t, ranges, ca, sa, bidx, mp)
+            l, _, _, _ = score_one(pool, table, p, x, y, t, ranges, ca, sa, bidx, mp, 1.0)
             out[p, 0] = x
             out[p, 1] = y
             out[p, 2] = t
@@ -442,7 +445,7 @@ def gaussian_proposal(pool, table, prev, matched, ok, fallback, z_samp, z_new, p
             samp[k, 0] = x
             samp[k, 1] = y
             samp[k, 2] = t
-            l, _, _, _ = score_one(pool, table, p, x, y, t, ranges, ca, sa, bidx, mp)
+            l, _, _, _ = score_one(pool, table, p, x, y, t, ranges, ca, sa, bidx, mp, 1.0)
             lm = log_motion_density(prev[p], samp[k], rot1, trans, rot2, s_r1, s_t, s_r2)
             lq = log_q_norm - 0.5 * (z_samp[p, k, 0] ** 2 + z_samp[p, k, 1] ** 2 + z_samp[p, k, 2] ** 2)
             lk[k] = gain * l + lm
