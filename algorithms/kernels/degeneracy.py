@@ -33,6 +33,20 @@ from numba import njit
 from .motion import SPOT_TURN, decompose, motion_stds
 
 
+@njit(cache=True, inline="always")
+def _minor_axis(a, b, c, lam, eps):
+    """Unit eigenvector of the symmetric 2 x 2 matrix [[a, b], [b, c]] for its smaller eigenvalue
+    ``lam``; with |b| at most ``eps`` the matrix is diagonal and the axis is x or y."""
+    if abs(b) > eps:
+        ex, ey = b, lam - a
+    elif a <= c:
+        ex, ey = 1.0, 0.0
+    else:
+        ex, ey = 0.0, 1.0
+    nn = np.sqrt(ex * ex + ey * ey)
+    return ex / nn, ey / nn
+
+
 @njit(cache=True)
 def scan_information(ranges, ca, sa, bidx, max_range, min_range, half, gate, sigma):
     """The match's information H (3, 3) in the robot frame from the beams ``bidx``: each end point's
@@ -90,17 +104,7 @@ def scan_information(ranges, ca, sa, bidx, max_range, min_range, half, gate, sig
         lmin = 0.5 * tr - disc
         if lmax <= 0.0 or lmin > 0.1 * lmax:
             continue
-        # the minor axis: the eigenvector of lmin
-        if abs(cxy) > 1e-15:
-            nx = cxy
-            ny = lmin - cxx
-        elif cxx <= cyy:
-            nx, ny = 1.0, 0.0
-        else:
-            nx, ny = 0.0, 1.0
-        nn = np.sqrt(nx * nx + ny * ny)
-        nx /= nn
-        ny /= nn
+        nx, ny = _minor_axis(cxx, cxy, cyy, lmin, 1e-15)  # the line's normal
         g[0] = nx
         g[1] = ny
         g[2] = -nx * py + ny * px
@@ -154,15 +158,7 @@ def blind_fuse(matched, sampled, H_robot, o0, o1, alphas, ratio, lo, hi):
     c = H_robot[1, 1] - (H_robot[1, 2] * H_robot[1, 2] / hth if hth > 0 else 0.0)
     disc = np.sqrt(max(0.25 * (a - c) ** 2 + b * b, 0.0))
     lam = max(0.5 * (a + c) - disc, 0.0)
-    if abs(b) > 1e-12 * (abs(a) + abs(c) + 1e-300):
-        ex, ey = b, lam - a
-    elif a <= c:
-        ex, ey = 1.0, 0.0
-    else:
-        ex, ey = 0.0, 1.0
-    nn = np.sqrt(ex * ex + ey * ey)
-    ex /= nn
-    ey /= nn
+    ex, ey = _minor_axis(a, b, c, lam, 1e-12 * (abs(a) + abs(c) + 1e-300))
     for p in range(N):
         th = matched[p, 2]
         cs = np.cos(th)
