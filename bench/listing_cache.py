@@ -50,13 +50,13 @@ def cached_listing(kind: str, key: str, compute):
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
         pass
     rows = compute()
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
         tmp.write_text(json.dumps({"key": key, "rows": rows}, default=str))
         os.replace(tmp, path)
     except OSError:
-        pass
+        tmp.unlink(missing_ok=True)  # nothing half-written stays behind (a full disk, say)
     return rows
 
 

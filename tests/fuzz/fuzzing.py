@@ -134,12 +134,16 @@ def m_insert_line(rng, data: bytes) -> bytes:
     return b"".join(lines)
 
 
+def _span(data: bytes, lo: int, hi: int | None) -> tuple[int, int]:
+    """The byte range [lo, hi) a mutation may touch: the whole input when none is given or it is empty."""
+    hi = len(data) if hi is None else hi
+    return (0, len(data)) if hi <= lo else (lo, hi)
+
+
 def m_flip_bits(rng, data: bytes, lo: int = 0, hi: int | None = None) -> bytes:
     if not data:
         return data
-    hi = len(data) if hi is None else hi
-    if hi <= lo:
-        lo, hi = 0, len(data)
+    lo, hi = _span(data, lo, hi)
     b = bytearray(data)
     for _ in range(int(rng.integers(1, 9))):
         k = int(rng.integers(lo, hi))
@@ -150,9 +154,7 @@ def m_flip_bits(rng, data: bytes, lo: int = 0, hi: int | None = None) -> bytes:
 def m_set_bytes(rng, data: bytes, lo: int = 0, hi: int | None = None) -> bytes:
     if not data:
         return data
-    hi = len(data) if hi is None else hi
-    if hi <= lo:
-        lo, hi = 0, len(data)
+    lo, hi = _span(data, lo, hi)
     b = bytearray(data)
     k = int(rng.integers(lo, hi))
     n = int(rng.integers(1, 17))
