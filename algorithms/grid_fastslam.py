@@ -76,9 +76,14 @@ PRECISE_WEIGHT_GAIN = 0.3
 NOISY_MATCH_PRIOR = 0.5
 # the blind directions of a match (kernels.degeneracy): where the scan's information along a
 # direction is under BLIND_RATIO times the motion model's, the particle's matched pose moves toward
-# its motion-model sample (all the way where the scan says nothing). The normals are lines fitted to
-# each end point's neighbours, BLIND_HALF beams either side within BLIND_GATE m
-BLIND_RATIO = 1.0
+# its motion-model sample (all the way where the scan says nothing). 0.1: the scan knows that
+# direction ten times worse than the motion model (its std over 3x the model's), so the sample is
+# the better estimate by an order in variance; where the two are within that (small rooms seen from
+# inside, whose weakest direction still has some beams) the match is kept as it is. Chosen on
+# corridor_ring seed 0, long_loop seed 7 and scene_1 seed 0 (docs/corridors.md); 1 cost scene_1.
+# The normals are lines fitted to each end point's neighbours, BLIND_HALF beams either side within
+# BLIND_GATE m
+BLIND_RATIO = 0.1
 BLIND_HALF = 3
 BLIND_GATE = 0.5
 
@@ -131,7 +136,7 @@ class GridFastSLAM(Estimator):
         loop_accept: float = 0.9  # the search's pose must explain this fraction of the beams by old cells ...
         loop_gain: float = 0.4  # ... this much more than the plain match (the search runs only when the plain match explains under accept - gain) ...
         loop_unique: float = 0.15  # ... and beat the best pose elsewhere (over 4 hits away) by this fraction of the beams
-        blind_ratio: float = 0.0  # keep the motion sample along the directions where the scan's information is under this many times the motion model's (kernels.degeneracy); 0: off (the default: it costs scene_1 with lidar-2d, docs/corridors.md); -1: 1 when the matcher seeks the likelihood's mode (match_prior 0), else 0 (its mode has the motion prior already)
+        blind_ratio: float = -1.0  # keep the motion sample along the directions where the scan's information is under this many times the motion model's (kernels.degeneracy); 0: off; -1: 0.1 when the matcher seeks the likelihood's mode (match_prior 0: a sensor precise to under a cell), else 0 (its mode has the motion prior already)
         proposal_samples: int = 20
         proposal_draw: str = "auto"  # "gaussian": draw the new pose from the fitted Gaussian; "mode": keep the matched pose (GMapping); "auto": mode for a sensor precise to under a cell
         proposal_sigma: tuple = (0.0, 0.0, 0.01)  # x, y (m; 0: half a cell), theta (rad)

@@ -99,12 +99,12 @@ controls = [''' + "[0.2, 0], " * 120 + "]\n")
 @pytest.mark.parametrize("blind", [True, False])
 def test_in_a_blank_corridor_the_along_track_spread_is_the_motion_models(blank_corridor, blind):
     ds = blank_corridor
-    params = {"blind_ratio": -1.0} if blind else {}  # an option (off by default): -1 is its sensor rule
+    params = {} if blind else {"blind_ratio": 0.0}  # the default (-1) is the sensor rule: on for lidar-2d
     est = ESTIMATORS.create("fastslam", particles=30, resample_threshold=0.0, **params)
     est.reset(ds.setup(), np.random.default_rng(1))
     for f in ds.frames():
         est.step(f)
-    assert est.blind_ratio == (1.0 if blind else 0.0)
+    assert est.blind_ratio == (0.1 if blind else 0.0)
     spread = float(np.std(est.poses[:, 0]))
     # the motion model's along-track std over the drive: a3 trans^2 per 0.2 m step, 120 steps
     motion = math.sqrt(120 * 0.01 * 0.2 ** 2)

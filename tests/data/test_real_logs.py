@@ -26,7 +26,8 @@ def test_fastslam_closes_the_first_aces_loop_with_default_parameters(aces_slice)
     loops = ds.relations[(ds.relations[:, 1] - ds.relations[:, 0]) > 300]
     assert len(loops) >= 5  # the slice really holds loop-closure relations
     est = ESTIMATORS.create("fastslam")  # no parameters: 30 particles and the recorded-data defaults
-    est.reset(ds.setup(), np.random.default_rng(np.random.SeedSequence([0, 0xE57])))
+    # seed 1: one whose particles come back beyond the matcher's reach, so the loop search must act
+    est.reset(ds.setup(), np.random.default_rng(np.random.SeedSequence([1, 0xE57])))
     snaps = 0
     for f in ds.frames():
         est.step(f)
@@ -35,12 +36,14 @@ def test_fastslam_closes_the_first_aces_loop_with_default_parameters(aces_slice)
     odo = relation_error(ds.odom, ds.relations)["rel_trans_mean"]
     err = relation_error(traj, ds.relations)
     loop_err = relation_error(traj, loops)["rel_trans_mean"]
-    # measured on this slice with seeds 0-9: 0.037-0.041 m over all relations (seed 0: 0.039; dead
-    # reckoning 0.163 m) and 0.11-0.15 m on the loop-closure pairs (seed 0: 0.145 m; dead
+    # measured on this slice with seeds 0-9, before the blind-direction fusion: 0.037-0.041 m over
+    # all relations (dead reckoning 0.163 m) and 0.11-0.15 m on the loop-closure pairs (dead
     # reckoning 13.3 m), 0.70-0.71 deg; 9 of the 10 seeds closed the loop by the loop search
     # (``loop_closed``), the tenth was close enough for the matcher. Without the search
-    # (loop_reach=0) the loop pairs gave 0.11-1.96 m, median 1.0 m (seed 0: 0.318 m, seed 1:
-    # 1.96 m): the particles come back a metre or more off and coalesced (issue 10's notes)
+    # (loop_reach=0) the loop pairs gave 0.11-1.96 m, median 1.0 m (seed 1: 1.96 m): the particles
+    # come back a metre or more off and coalesced. With the fusion (the default), seeds 0-2:
+    # 0.0365-0.0377 m overall, 0.10-0.13 m on the loop pairs; seeds 1 and 2 closed by the search,
+    # seed 0 came back close enough for the matcher (seed 1: 0.0377 m, 0.131 m, one closure)
     assert snaps >= 1
     assert err["rel_trans_mean"] < 0.05, err
     assert err["rel_trans_mean"] < 0.6 * odo

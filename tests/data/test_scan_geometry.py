@@ -112,10 +112,14 @@ def test_a_robotlaser1_log_with_changing_geometry_is_read_not_refused(tmp_path):
 
 
 def test_per_scan_geometry_keeps_the_accuracy_of_a_fixed_scanner():
-    """Over seeds, fastslam on the alternating scanner is as accurate as on a fixed 181-beam one."""
+    """Over seeds, fastslam on the alternating scanner is as accurate as on a fixed 181-beam one.
+
+    Nine seeds: with five particles on 150 frames one seed's ATE varies by 2-3x. Measured with the
+    blind-direction fusion (the default): fixed 0.041 m, alternating 0.050 m (seeds 0-2 alone:
+    0.038 and 0.073 m, seeds 3-8: 0.043 and 0.038 m); without it 0.053 and 0.053 m on seeds 0-2."""
     def ate(sensor):
         out = []
-        for s in range(3):
+        for s in range(9):
             ds = simulate("scene_1", seed=s, sensor=sensor).truncated(150)
             _, traj = run_estimator("fastslam", ds, seed=s, particles=5)
             out.append(float(np.sqrt(np.mean(np.sum((traj[:, :2] - ds.gt[:, :2]) ** 2, axis=1)))))
