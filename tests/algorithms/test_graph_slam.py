@@ -63,13 +63,13 @@ def test_the_optimised_trajectory_is_no_worse_than_the_front_end_alone(scene_1):
     assert _ate(path, gt) < 0.5 * _ate(ds.odom, gt)
 
 
-@pytest.mark.parametrize("robust, moves_less", [("cauchy", True), ("huber", False), ("none", False)])
-def test_a_wrong_loop_factor_moves_the_result_by_less_than_a_bound_under_the_robust_kernel(scene_1, robust,
-                                                                                           moves_less):
+def test_a_wrong_loop_factor_moves_the_result_by_less_than_a_bound_under_the_robust_kernel(scene_1):
     """A false loop (two nodes 10 m apart said to be 1 m apart, as certain as a typical accepted
-    loop) moves the optimised nodes by under BOUND m at most under the default Cauchy kernel (0.21 m
-    measured), and by more without a robust kernel (16.6 m) or under Huber with the same parameter
-    (16.6 m: its influence is bounded, not redescending; docs/graph-slam.md)."""
+    loop) moves the optimised nodes by under BOUND m under the default Cauchy kernel and by more
+    without a robust kernel; Huber with the same parameter (bounded influence, not redescending)
+    moves them more than Cauchy. Measured (docs/graph-slam.md): Cauchy / Huber / none 0.004 /
+    0.18 / 7.2 m with gtsam 4.3.0, 0.015 / 1.19 / 12.5 m with 4.3a2: how far Huber holds
+    depends on the gtsam release, so only its order against Cauchy is asserted."""
     import gtsam
 
     BOUND = 0.3
@@ -83,14 +83,20 @@ def test_a_wrong_loop_factor_moves_the_result_by_less_than_a_bound_under_the_rob
     assert abs(d[i, j] - 10.0) < 1.0
     assert est.loop_factors
     info = est.loop_factors[len(est.loop_factors) // 2][3]  # as certain as a typical accepted loop
-    graph = gtsam.NonlinearFactorGraph(est.graph)
-    graph.add(gtsam.BetweenFactorPose2(gtsam.symbol("x", int(i)), gtsam.symbol("x", int(j)), gtsam.Pose2(1.0, 0.0, 0.0),
-                                       est.loop_noise(info, robust)))
-    moved, _ = est.batch_optimise(graph, base, max_iterations=100)
-    shift = max(np.hypot(base.atPose2(gtsam.symbol("x", k)).x() - moved.atPose2(gtsam.symbol("x", k)).x(),
-                         base.atPose2(gtsam.symbol("x", k)).y() - moved.atPose2(gtsam.symbol("x", k)).y())
-                for k in range(n))
-    assert (shift < BOUND) == moves_less, shift
+
+    def shift(robust):
+        graph = gtsam.NonlinearFactorGraph(est.graph)
+        graph.add(gtsam.BetweenFactorPose2(gtsam.symbol("x", int(i)), gtsam.symbol("x", int(j)),
+                                           gtsam.Pose2(1.0, 0.0, 0.0), est.loop_noise(info, robust)))
+        moved, _ = est.batch_optimise(graph, base, max_iterations=100)
+        return max(np.hypot(base.atPose2(gtsam.symbol("x", k)).x() - moved.atPose2(gtsam.symbol("x", k)).x(),
+                            base.atPose2(gtsam.symbol("x", k)).y() - moved.atPose2(gtsam.symbol("x", k)).y())
+                   for k in range(n))
+
+    cauchy, huber, none = shift("cauchy"), shift("huber"), shift("none")
+    assert cauchy < BOUND, (cauchy, huber, none)
+    assert none > BOUND, (cauchy, huber, none)
+    assert cauchy < huber < none, (cauchy, huber, none)
 
 
 def test_the_pose_graph_is_a_g2o_file_gtsam_reads(scene_1, tmp_path):
