@@ -225,6 +225,8 @@ def test_every_registered_estimator_and_optimiser_runs():
         entry = ESTIMATORS.get(name)
         if not entry.cls.needs <= ds.provides():
             continue
+        if entry.cls.__module__.split(".")[0] not in ("algorithms", "examples"):
+            continue  # a plugin another test loaded (tests/plugins: some fail on purpose)
         params = {"particles": 6} if "particles" in entry.defaults() else {}
         est, poses = run(name, ds, **params)
         assert poses.shape == (len(ds), 3) and np.isfinite(poses).all(), name
