@@ -79,6 +79,7 @@ nav:
       - Paper suite: reports/paper/README.md
       - Real logs: reports/real/README.md
       - Noise suite: reports/noise/README.md
+      - Corridors suite: reports/corridors/README.md
   - Reference:
       - Command line: cli.md
       - Python API: api.md

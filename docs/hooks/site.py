@@ -19,7 +19,7 @@ from pathlib import Path
 MARKER = "<!-- cli-reference -->"
 PARAMS = re.compile(r"<!-- parameters: (estimator|optimiser) ([\w.-]+) -->")
 ROOT = Path(__file__).resolve().parents[2]
-REPORTS = ("paper", "real", "noise")
+REPORTS = ("paper", "real", "noise", "corridors")
 
 
 def _cell(text) -> str:
