@@ -33,7 +33,7 @@ from numba import njit
 from .motion import SPOT_TURN, decompose, motion_stds
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _minor_axis(a, b, c, lam, eps):
     """Unit eigenvector of the symmetric 2 x 2 matrix [[a, b], [b, c]] for its smaller eigenvalue
     ``lam``; with |b| at most ``eps`` the matrix is diagonal and the axis is x or y."""

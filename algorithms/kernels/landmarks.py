@@ -14,7 +14,7 @@ from ._jit import PARALLEL
 from .motion import _wrap
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _predict(x, y, th, lx, ly):
     dx = lx - x
     dy = ly - y
@@ -24,7 +24,7 @@ def _predict(x, y, th, lx, ly):
     return dx, dy, q, r, b
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _innovation(x, y, th, mu_l, sig_l, z_r, z_b, qr, qb):
     """Innovation, S (2x2) and H (2x2, w.r.t. the landmark) of one sighting."""
     dx, dy, q, r, b = _predict(x, y, th, mu_l[0], mu_l[1])
@@ -45,7 +45,7 @@ def _innovation(x, y, th, mu_l, sig_l, z_r, z_b, qr, qb):
     return v0, v1, s00, s01, s11, h00, h01, h10, h11
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _gauss2_log(v0, v1, s00, s01, s11):
     det = s00 * s11 - s01 * s01
     if det <= 0:

@@ -26,7 +26,7 @@ VAR_FLOOR_TRANS = 1e-6
 SPOT_TURN = 0.02  # m: an increment shorter than this is a turn on the spot (see the module notes)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _wrap(a):
     a = (a + np.pi) % (2.0 * np.pi) - np.pi
     if a == -np.pi:

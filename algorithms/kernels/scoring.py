@@ -56,7 +56,7 @@ def _cast_tiles(pool, table, p, x, y, c, s, mp):
             return t * res
 
 
-@njit(cache=True, fastmath=True, inline="always")
+@njit(cache=True, fastmath=True)
 def _front_free(pool, table, p, i, j, ux, uy, rows, cols):
     """Whether the cell one diagonal step (sqrt 2 cells) before cell (i, j) along the beam direction
     (ux, uy) is not occupied: a beam can only end on a surface it sees from the free side."""
@@ -67,7 +67,7 @@ def _front_free(pool, table, p, i, j, ux, uy, rows, cols):
     return pool[table[p, fi >> TILE_SHIFT, fj >> TILE_SHIFT], LOGODDS, fi & TILE_MASK, fj & TILE_MASK] <= 0
 
 
-@njit(cache=True, fastmath=True, inline="always")
+@njit(cache=True, fastmath=True)
 def _cell_d2(pool, table, p, i, j, fx, fy, subcell, oldest):
     """Squared distance (cells) from (fx, fy) to occupied cell (i, j), or _FAR when it is not (or,
     with ``oldest`` > 0, when it was first hit at a stamp of ``oldest`` or later)."""
@@ -90,7 +90,7 @@ def _cell_d2(pool, table, p, i, j, fx, fy, subcell, oldest):
     return ddx * ddx + ddy * ddy
 
 
-@njit(cache=True, fastmath=True, inline="always")
+@njit(cache=True, fastmath=True)
 def _nearest_d2(pool, table, p, ci, cj, fx, fy, w, rows, cols, ux, uy, subcell, front, oldest=0.0):
     """Squared distance (cells) from the end point (fx, fy) to the nearest occupied cell (log-odds
     > 0) in the (2w+1)^2 window around cell (ci, cj), or _FAR when there is none.
@@ -375,6 +375,20 @@ def scan_match(pool, table, start, ranges, ca, sa, bidx, coarse_bidx, level_mp, 
 
 
 @njit(cache=True)
+def _max1(a):
+    """The largest element of the 1-d array ``a`` (NaN when one is NaN), as ``a.max()``: a loop
+    compiles in a fraction of the time of numpy's reduction."""
+    m = a[0]
+    for k in range(1, a.shape[0]):
+        v = a[k]
+        if m != m:
+            break
+        if v > m or v != v:
+            m = v
+    return m
+
+
+@njit(cache=True)
 def _chol3(a, L):
     """Cholesky factor of the 3 x 3 matrix ``a``, written into ``L``."""
     L[:] = 0.0
@@ -450,7 +464,7 @@ def gaussian_proposal(pool, table, prev, matched, ok, fallback, z_samp, z_new, p
             lq = log_q_norm - 0.5 * (z_samp[p, k, 0] ** 2 + z_samp[p, k, 1] ** 2 + z_samp[p, k, 2] ** 2)
             lk[k] = gain * l + lm
             lw[k] = lk[k] - lq
-        mx = lk.max()
+        mx = _max1(lk)
         wsum = 0.0
         w = w_all[p]
         for k in range(K):
@@ -462,7 +476,8 @@ def gaussian_proposal(pool, table, prev, matched, ok, fallback, z_samp, z_new, p
             mean[0] += w[k] * samp[k, 0]
             mean[1] += w[k] * samp[k, 1]
             mean[2] += w[k] * _wrap(samp[k, 2] - matched[p, 2])
-        mean /= wsum
+        for a in range(3):
+            mean[a] /= wsum
         cov = cov_all[p]
         cov[:] = 0.0
         d = d_all[p]
@@ -473,7 +488,9 @@ def gaussian_proposal(pool, table, prev, matched, ok, fallback, z_samp, z_new, p
             for a in range(3):
                 for b in range(3):
                     cov[a, b] += w[k] * d[a] * d[b]
-        cov /= wsum
+        for a in range(3):
+            for b in range(3):
+                cov[a, b] /= wsum
         for a in range(3):
             cov[a, a] += 1e-12
         L = L_all[p]
@@ -490,7 +507,7 @@ def gaussian_proposal(pool, table, prev, matched, ok, fallback, z_samp, z_new, p
             out[p, 0] = nx
             out[p, 1] = ny
             out[p, 2] = _wrap(matched[p, 2] + nt)
-        mw = lw.max()
+        mw = _max1(lw)
         acc = 0.0
         for k in range(K):
             acc += np.exp(lw[k] - mw)

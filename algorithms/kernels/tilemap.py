@@ -34,14 +34,14 @@ LOGODDS, SUM_X, SUM_Y, HITS, STAMP = 0, 1, 2, 3, 4
 CHANNELS = 5
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def tile_get(pool, table, p, i, j, rows, cols):
     if i < 0 or j < 0 or i >= rows or j >= cols:
         return np.float32(0.0)
     return pool[table[p, i >> TILE_SHIFT, j >> TILE_SHIFT], LOGODDS, i & TILE_MASK, j & TILE_MASK]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _beam_length(r, max_range, usable_range):
     """Length (m) to trace and whether the beam ends in a hit."""
     if r >= max_range or r != r:
@@ -129,8 +129,16 @@ def _plan_cow(table, refcnt, need, free_stack, nfree, src, dst):
 
 @njit(cache=True, parallel=PARALLEL)
 def _copy_tiles(pool, src, dst, n):
+    # element by element: an array assignment compiles numba's shape-mismatch error path (its
+    # string formatting), several seconds of a first run for a copy of known shape
+    C, T1, T2 = pool.shape[1], pool.shape[2], pool.shape[3]
     for k in prange(n):
-        pool[dst[k]] = pool[src[k]]
+        d = dst[k]
+        s = src[k]
+        for c in range(C):
+            for i in range(T1):
+                for j in range(T2):
+                    pool[d, c, i, j] = pool[s, c, i, j]
 
 
 def assign_cow(pool, table, refcnt, need, free_stack, nfree, total):
