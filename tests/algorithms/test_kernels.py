@@ -306,3 +306,25 @@ def test_the_loop_hypothesis_snaps_a_drifted_particle_back_to_its_old_map():
     assert abs(match(drifted, True, 4.0)[0] - true[0]) > 0.3
     tracking = true + [0.03, -0.02, 0.01]
     np.testing.assert_array_equal(match(tracking, True, 1.5), match(tracking, False, 1.5))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=64)), min_size=1, max_size=25))
+def test_the_proposals_loop_maximum_is_numpys(values):
+    """``_max1`` replaces ``ndarray.max`` in the proposal (a loop compiles faster): the same value,
+    NaN when any element is NaN."""
+    a = np.array(values, dtype=np.float64)
+    got, want = sc._max1(a), a.max()
+    assert (math.isnan(got) and math.isnan(want)) or got == want
+
+
+def test_copy_on_write_copies_every_channel_of_a_shared_tile():
+    """A tile shared by two particles is copied whole (all five channels) before one of them writes."""
+    from algorithms.kernels.tilemap import _copy_tiles
+
+    rng = np.random.default_rng(3)
+    pool = rng.normal(size=(4, 5, TILE, TILE)).astype(np.float32)
+    before = pool.copy()
+    _copy_tiles(pool, np.array([1, 2], dtype=np.int32), np.array([3, 0], dtype=np.int32), 1)
+    assert np.array_equal(pool[3], before[1])  # copied
+    assert np.array_equal(pool[:3], before[:3])  # nothing else written (the second pair is past n)
