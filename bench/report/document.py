@@ -86,6 +86,21 @@ class Doc:
         return "\n".join(parts)
 
 
+def environment_note(df) -> str:
+    """', run with python 3.11.7; numpy ...' from the runs' recorded library versions (several
+    environments are each named with their run count; runs recorded before versions were are
+    counted as 'not recorded'); '' when no run recorded them."""
+    if "environment" not in df:
+        return ""
+    env = df["environment"].where(df["environment"].notna() & (df["environment"].astype(str) != ""), None)
+    counts = env.fillna("not recorded").value_counts()
+    if list(counts.index) == ["not recorded"]:
+        return ""
+    if len(counts) == 1:
+        return f", run with {counts.index[0]}"
+    return ", run with " + "; and with ".join(f"{e} ({c} run{'s' if c != 1 else ''})" for e, c in counts.items())
+
+
 def _inline_html(text):
     t = html.escape(text)
     import re
@@ -187,6 +202,7 @@ def render_report(results, out=None, title=None, suite_description: str = "") ->
     commits = ", ".join(sorted(set(map(str, df["git_commit"].dropna())))) if "git_commit" in df else ""
     code = (f"code version {code} (a content hash of the code that decides the results, not a git commit)"
             + (f", git commit {commits}" if commits else "")) if code else ""
+    code += environment_note(df)
     doc.p((suite_description + "\n\n" if suite_description else "") +
           f"{len(df)} runs: {n.get('ok', 0)} ok, {n.get('failed', 0)} failed, {n.get('timeout', 0)} timed out, "
           f"{n.get('skipped', 0)} skipped. Rendered {_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')} "

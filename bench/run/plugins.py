@@ -56,6 +56,27 @@ def git_commit() -> str | None:
     return head.stdout.strip() + ("+dirty" if dirty.returncode == 0 and dirty.stdout.strip() else "")
 
 
+# the installed libraries a run's result can depend on (numerics, the graph back end, the baselines)
+ENVIRONMENT_PACKAGES = ("numpy", "scipy", "numba", "llvmlite", "gtsam", "kiss-icp", "filterpy")
+
+
+@functools.lru_cache(maxsize=1)
+def environment() -> str:
+    """The Python and library versions a run ran with ('python 3.11.7; numpy 2.4.6; ...'), read from
+    the installed packages' metadata (nothing is imported). The code version does not cover them:
+    the same code on another gtsam release can give another pose graph, so every record says which."""
+    import platform
+    from importlib import metadata
+
+    parts = [f"python {platform.python_version()}"]
+    for name in ENVIRONMENT_PACKAGES:
+        try:
+            parts.append(f"{name} {metadata.version(name)}")
+        except metadata.PackageNotFoundError:
+            parts.append(f"{name} -")
+    return "; ".join(parts)
+
+
 def code_version(plugins: tuple = ()) -> str:
     """Hash of the code and scene files that determine a run's result, and of the plugin files the
     runs load (an edited plugin makes its runs new ones)."""

@@ -83,6 +83,22 @@ def test_run_writes_records_and_artefacts_and_resumes(tiny_suite, tmp_path):
     assert "p_particles" in df
     again = run_specs(s.runs, out, jobs=1, progress=False)
     assert again["skipped_done"] == len(s.runs) and again["ok"] == 0
+    # every record names the Python and library versions it ran with (the code version does not)
+    from importlib import metadata
+
+    env = set(df["environment"])
+    assert len(env) == 1 and f"numpy {metadata.version('numpy')}" in env.pop()
+
+
+def test_the_report_says_which_library_versions_its_runs_ran_with():
+    from bench.report.document import environment_note
+
+    one = "python 3.11.7; numpy 2.4.6; gtsam 4.3.0"
+    assert environment_note(pd.DataFrame({"environment": [one, one]})) == f", run with {one}"
+    mixed = environment_note(pd.DataFrame({"environment": [one, one, "python 3.12.1; numpy 2.3.0", None]}))
+    assert "(2 runs)" in mixed and "python 3.12.1; numpy 2.3.0 (1 run)" in mixed and "not recorded (1 run)" in mixed
+    assert environment_note(pd.DataFrame({"environment": [None, None]})) == ""  # runs from before the field
+    assert environment_note(pd.DataFrame({"ate_rmse": [0.1]})) == ""
 
 
 @pytest.mark.slow
