@@ -72,6 +72,14 @@ _tilemaps = _Lazy("algorithms.tilemaps")
 
 REAL_ODOM_WEIGHT = 0.1  # Intel 0.048 m, ACES 0.047 m (docs/graph-slam.md)
 SIM_ODOM_WEIGHT = 10.0  # scene_2 lidar-2d ATE 0.29 m against 2.28 m with 0.1; scene_1 reference 0.40 against 0.47
+# the loop factors' Cauchy parameter (whitened units). Recorded data: 1. A real scan's beam errors are
+# correlated (the same wall, the same calibration), so a loop's Hessian overstates its certainty and
+# true loops and the aliased false ones alike read many sigmas off; with 3 a few dozen false loops
+# among Intel's 900 held the graph (0.285 m on gtsam 4.3.0, 0.045 m on 4.3a2: a knife edge), with 1
+# Intel reads 0.042 m and ACES 0.046 m on both releases (docs/graph-slam.md). Simulation: 3 (1 rejected
+# true loops on scene_1 with the paper's sensor: end error 1.21 m against 0.41 m)
+REAL_ROBUST_K = 1.0
+SIM_ROBUST_K = 3.0
 _FAR_STAMP = 1e30  # "every cell of the submap counts" for the loop-search kernels' age test
 
 
@@ -138,7 +146,7 @@ class GraphSLAM(Estimator):
         loop_blocks: int = 64  # the branch and bound's fine blocks searched per submap at most
         loop_every: int = 1  # search for loops at every k-th node
         robust: str = "cauchy"  # loop factors' kernel: cauchy, huber or none (Huber let a false loop move scene_1's nodes 0.64 m)
-        robust_k: float = 3.0  # the kernel's parameter (whitened units; 1 rejected true loops on scene_1: end error 1.21 m against 0.41 m)
+        robust_k: float = -1.0  # the kernel's parameter (whitened units); -1: 1 on recorded data, 3 in simulation (REAL_ROBUST_K)
         backend: str = "isam2"  # isam2 (incremental) or lm (Levenberg-Marquardt at each accepted loop)
         loop_updates: int = 3  # extra iSAM2 updates after an accepted loop
         bend: bool = True
@@ -180,6 +188,7 @@ class GraphSLAM(Estimator):
         # a simulation's motion model is its true odometry noise, and a matched pose slides along a
         # corridor that the Hessian sees as only weakly constrained: there the odometry weighs more
         self.odom_weight = float(c.odom_weight) if c.odom_weight >= 0 else (REAL_ODOM_WEIGHT if rec else SIM_ODOM_WEIGHT)
+        self.robust_k = float(c.robust_k) if c.robust_k > 0 else (REAL_ROBUST_K if rec else SIM_ROBUST_K)
         def beams(ang):  # what the kernels take of a geometry (a scanner may change it from scan to scan)
             B = len(ang)
             bidx = np.unique(np.linspace(0, B - 1, min(c.max_beams, B)).round().astype(np.int64))
@@ -342,7 +351,7 @@ class GraphSLAM(Estimator):
         base = nm.Gaussian.Information(np.asarray(info, float))
         if robust == "none":
             return base
-        k = nm.mEstimator.Huber.Create(c.robust_k) if robust == "huber" else nm.mEstimator.Cauchy.Create(c.robust_k)
+        k = nm.mEstimator.Huber.Create(self.robust_k) if robust == "huber" else nm.mEstimator.Cauchy.Create(self.robust_k)
         return nm.Robust.Create(k, base)
 
     def batch_optimise(self, graph=None, initial=None, max_iterations: int = 20):
