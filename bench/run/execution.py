@@ -55,7 +55,7 @@ def warm_up(specs=None, announce: bool = False):
     timer = None
     if announce:
         timer = threading.Timer(ANNOUNCE_AFTER_S, lambda: print(f"compiling the numba kernels of {names}: once per install "
-                                                   "(about 40 s on 2 cores), cached for "
+                                                   "(fastslam's about 13 s on 2 cores), cached for "
                                                    "later runs ...", file=sys.stderr, flush=True))
         timer.daemon = True
         timer.start()
