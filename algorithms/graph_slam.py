@@ -79,6 +79,11 @@ SIM_ODOM_WEIGHT = 10.0  # scene_2 lidar-2d ATE 0.29 m against 2.28 m with 0.1; s
 # Intel reads 0.042 m and ACES 0.046 m on both releases (docs/graph-slam.md). Simulation: 3 (1 rejected
 # true loops on scene_1 with the paper's sensor: end error 1.21 m against 0.41 m)
 REAL_ROBUST_K = 1.0
+# recorded data: a loop enters the graph once a loop to the same submap from one of the next 3 nodes
+# (about 1.5 m of travel) implies the same correction (0.1 m, 2 deg): it removed three quarters of
+# Intel's gross false loops (whitened residual over 30: 32 -> 8), Intel 0.0373 / ACES 0.0448 m on
+# gtsam 4.3.0 (docs/graph-slam.md). Simulation: off (every accepted match enters, as before)
+REAL_LOOP_CONFIRM = 3
 SIM_ROBUST_K = 3.0
 _FAR_STAMP = 1e30  # "every cell of the submap counts" for the loop-search kernels' age test
 
@@ -145,6 +150,9 @@ class GraphSLAM(Estimator):
         loop_candidates: int = 2  # submaps searched per node at most (the nearest first)
         loop_blocks: int = 64  # the branch and bound's fine blocks searched per submap at most
         loop_every: int = 1  # search for loops at every k-th node
+        loop_confirm: int = -1  # a loop enters the graph only when another to the same submap, found within this many nodes, implies the same correction; -1: 3 on recorded data, 0 (every accepted match enters) in simulation
+        loop_confirm_xy: float = 0.1  # m: how far the two corrections may move the node apart ...
+        loop_confirm_theta: float = 2.0  # deg: ... and turn it
         robust: str = "cauchy"  # loop factors' kernel: cauchy, huber or none (Huber let a false loop move scene_1's nodes 0.64 m)
         robust_k: float = -1.0  # the kernel's parameter (whitened units); -1: 1 on recorded data, 3 in simulation (REAL_ROBUST_K)
         backend: str = "isam2"  # isam2 (incremental) or lm (Levenberg-Marquardt at each accepted loop)
@@ -189,6 +197,7 @@ class GraphSLAM(Estimator):
         # corridor that the Hessian sees as only weakly constrained: there the odometry weighs more
         self.odom_weight = float(c.odom_weight) if c.odom_weight >= 0 else (REAL_ODOM_WEIGHT if rec else SIM_ODOM_WEIGHT)
         self.robust_k = float(c.robust_k) if c.robust_k > 0 else (REAL_ROBUST_K if rec else SIM_ROBUST_K)
+        self.loop_confirm = int(c.loop_confirm) if c.loop_confirm >= 0 else (REAL_LOOP_CONFIRM if rec else 0)
         def beams(ang):  # what the kernels take of a geometry (a scanner may change it from scan to scan)
             B = len(ang)
             bidx = np.unique(np.linspace(0, B - 1, min(c.max_beams, B)).round().astype(np.int64))
@@ -263,6 +272,8 @@ class GraphSLAM(Estimator):
         self.steps = 0
         self.loops_tried = 0
         self.loops_accepted = 0
+        self.loops_unconfirmed = 0  # matches that passed the search but no second loop confirmed
+        self.recent_loops: list[list] = []  # [node, anchor, rel, info, correction (dx, dy, dtheta), added]
         self.backend_iterations = 0
         self.t_backend = 0.0
         self.t_frontend = 0.0
@@ -532,6 +543,43 @@ class GraphSLAM(Estimator):
             found.append((s, rel, info))
         return found
 
+    def _confirmed(self, found, i):
+        """The loops of node i that enter the graph now, and the earlier ones they confirm.
+
+        With ``loop_confirm`` k > 0 a loop (anchor a, node i, measured relative pose) enters only
+        when a loop to the same submap from a node at most k before implies the same correction:
+        the measured pose of its node (the anchor's estimate composed with the measurement) less
+        its estimated pose, within ``loop_confirm_xy`` and ``loop_confirm_theta``. A true loop
+        says where the chain has drifted relative to the old map, and so does the next node's; a
+        match to a look-alike place elsewhere in the search window seldom says the same twice.
+        The earlier loop of a confirming pair enters then, late (iSAM2 takes a factor between
+        old nodes as any other)."""
+        c = self.config
+        k = self.loop_confirm
+        if k <= 0:
+            return found
+        tol_t = math.radians(c.loop_confirm_theta)
+        self.loops_unconfirmed += sum(1 for r in self.recent_loops if r[0] < i - k and not r[5])
+        self.recent_loops = [r for r in self.recent_loops if r[0] >= i - k]
+        out = []
+        for a, j, rel, info in found:
+            meas = se2_compose(self.est[a], rel)
+            corr = np.array([meas[0] - self.est[j][0], meas[1] - self.est[j][1],
+                             math.remainder(meas[2] - self.est[j][2], 2 * math.pi)])
+            entry = [j, a, rel, info, corr, False]
+            for r in self.recent_loops:
+                if r[1] != a or r[0] == j:
+                    continue
+                if math.hypot(*(r[4][:2] - corr[:2])) <= c.loop_confirm_xy and abs(math.remainder(r[4][2] - corr[2], 2 * math.pi)) <= tol_t:
+                    if not r[5]:
+                        r[5] = True
+                        out.append((r[1], r[0], r[2], r[3]))
+                    entry[5] = True
+            if entry[5]:
+                out.append((a, j, rel, info))
+            self.recent_loops.append(entry)
+        return out
+
     # ------------------------------------------------------------------ step
     def step(self, frame: Frame) -> np.ndarray:
         gtsam = self.gtsam
@@ -603,12 +651,12 @@ class GraphSLAM(Estimator):
         # loop closures against finished submaps
         loops = []
         if c.loop and i % c.loop_every == 0 and not first:
-            loops = self._loops(i)
-            for s, rel, info in loops:
-                self.loop_factors.append((s.anchor, i, rel, info))
-                A = gtsam.symbol("x", s.anchor)
-                self._add(gtsam.BetweenFactorPose2(A, X, gtsam.Pose2(*rel), self.loop_noise(info)), s.anchor, i, "loop",
-                          gtsam.BetweenFactorPose2(A, X, gtsam.Pose2(*rel), self.loop_noise(info, "none")))
+            loops = self._confirmed([(s.anchor, i, rel, info) for s, rel, info in self._loops(i)], i)
+            for a, j, rel, info in loops:
+                self.loop_factors.append((a, j, rel, info))
+                A, J = gtsam.symbol("x", a), gtsam.symbol("x", j)
+                self._add(gtsam.BetweenFactorPose2(A, J, gtsam.Pose2(*rel), self.loop_noise(info)), a, j, "loop",
+                          gtsam.BetweenFactorPose2(A, J, gtsam.Pose2(*rel), self.loop_noise(info, "none")))
             self.loops_accepted += len(loops)
         t_front = time.perf_counter() - t0
         tb = time.perf_counter()
@@ -720,6 +768,7 @@ class GraphSLAM(Estimator):
     def summary(self) -> dict:
         return {"map_bytes": int(self.maps.bytes_in_use), "nodes": len(self.node_frame), "submaps": len(self.submaps),
                 "loops_tried": self.loops_tried, "loops_accepted": self.loops_accepted,
+                "loops_unconfirmed": self.loops_unconfirmed,
                 "backend_iterations": self.backend_iterations, "backend_s": self.t_backend,
                 "frontend_s": self.t_frontend}
 

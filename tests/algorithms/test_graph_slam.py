@@ -137,3 +137,30 @@ def test_nodes_follow_the_travel_gating():
     turn = np.abs(np.angle(np.exp(1j * np.diff(ds.odom[:, 2])))).sum()
     assert 1 < est.summary()["nodes"] <= d / 1.0 + turn / 0.5 + 2 < 60
     assert path.shape == (60, 3) and np.isfinite(path).all()
+
+
+def test_a_loop_enters_the_graph_only_when_the_next_one_to_the_same_submap_agrees():
+    """Loop confirmation (recorded data's default): a loop match waits until a loop to the same
+    submap from one of the next ``loop_confirm`` nodes implies the same correction; then both
+    enter. A lone match, or one that implies another correction (a look-alike place), never does."""
+    from algorithms.types import se2_between, se2_compose
+
+    est = ESTIMATORS.create("graph-slam", loop_confirm=2)
+    est.loop_confirm = 2  # what reset() resolves it to; the method needs no data for this
+    est.recent_loops, est.loops_unconfirmed = [], 0
+    est.est = np.array([[0.0, 0.0, 0.0]] + [[10.0 + 0.5 * k, 0.0, 0.0] for k in range(8)])  # node 0: the anchor
+    info = np.eye(3)
+
+    def loop(node, shift):  # the node measured `shift` (dx, dy, dtheta) away from its estimate
+        meas = se2_compose(est.est[node], np.array(shift))
+        return (0, node, se2_between(est.est[0], meas), info)
+
+    assert est._confirmed([loop(1, (0.3, 0.0, 0.0))], 1) == []  # alone: it waits
+    got = est._confirmed([loop(2, (0.32, 0.01, 0.005))], 2)  # the same correction: both enter
+    assert [j for _, j, _, _ in got] == [1, 2]
+    got = est._confirmed([loop(3, (-0.6, 0.4, 0.0))], 3)  # another correction: it waits
+    assert got == []
+    assert est._confirmed([loop(6, (-0.6, 0.4, 0.0))], 6) == []  # too late to confirm node 3's
+    assert est.loops_unconfirmed == 1  # node 3's left the window unconfirmed
+    est.loop_confirm = 0  # simulation's default: every match enters at once
+    assert [j for _, j, _, _ in est._confirmed([loop(7, (1.0, 0.0, 0.0))], 7)] == [7]
