@@ -44,3 +44,33 @@ def test_code_version_names_scenes_the_same_from_any_folder(tmp_path, monkeypatc
     assert plugins.code_version() == before
     (tmp_path / "scenes" / "scene_1.toml").write_text((ROOT / "scenes" / "scene_1.toml").read_text() + "\n")
     assert plugins.code_version() != before  # a scene file is part of the code version
+
+
+def test_the_committed_reports_install_is_pinned_in_the_constraints_file():
+    """reports/constraints.txt pins the install the committed reports were made with: every
+    library version a committed report's runs recorded is pinned there at that version."""
+    import csv
+    import re
+
+    def norm(name):
+        return re.sub(r"[-_.]+", "-", name).lower()
+
+    pins = {}
+    for line in (ROOT / "reports" / "constraints.txt").read_text().splitlines():
+        if line.strip() and not line.startswith("#"):
+            name, _, version = line.partition("==")
+            pins[norm(name)] = version.strip()
+    assert {"numpy", "numba", "gtsam", "scipy"} <= set(pins)
+    seen = 0
+    for name in ("paper", "real", "noise", "corridors"):  # the committed ones (CI renders reports/smoke too)
+        results = ROOT / "reports" / name / "results.csv"
+        with open(results, newline="") as f:
+            envs = {row["environment"] for row in csv.DictReader(f) if row.get("environment")}
+        for env in envs:
+            for part in env.split("; "):
+                name, _, version = part.partition(" ")
+                if name == "python" or version == "-":
+                    continue
+                seen += 1
+                assert pins.get(norm(name)) == version, (results.parent.name, name, version, pins.get(norm(name)))
+    assert seen  # at least one committed report records its versions
