@@ -166,12 +166,23 @@ def _slam(args):
     spec = _spec_for(args)
     out = Path(args.output or f"results/slam/{spec.data.label}-{spec.estimator}-s{spec.seed}")
     check_writable(out, "results folder")
+    from bench.cli import precompile
     from bench.run.execution import open_run_dataset
 
-    ds = open_run_dataset(spec)  # a bad dataset is refused here, in one line, before a run is recorded
+    helper = precompile.start(spec.estimator)  # a first run: the matcher's kernels compile on the other core
+    try:
+        ds = open_run_dataset(spec)  # a bad dataset is refused here, in one line, before a run is recorded
+    except BaseException:
+        if helper is not None:
+            helper.kill()
+        raise
     print(f"running {spec.name} on {spec.data.label} (seed {spec.seed}) ...", file=sys.stderr)
     from bench.run.execution import warm_up
 
+    if helper is not None:
+        print(f"compiling the numba kernels of {spec.estimator} on two cores: once per install, cached for later "
+              "runs ...", file=sys.stderr, flush=True)
+    precompile.finish(helper, spec.estimator)
     warm_up([spec], announce=True)  # only this estimator's kernels; says so when it compiles
     payload = execute(spec, plugins=plugins, dataset=ds)
     rec = payload["record"]

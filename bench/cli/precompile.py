@@ -1,0 +1,126 @@
+"""A first run's kernels compiled on two cores: the scan matcher's in a helper process, the rest here.
+
+numba compiles one kernel at a time and holds its compiler lock while it does, so a first
+``slam`` on an install spends most of its time compiling, on one core. The kernels of an estimator
+family and their argument types are listed in ``kernel_signatures.json`` (made by
+``python scripts/kernel_signatures.py`` from a warm-up of each family; a test checks it is current).
+When the compile cache is cold, ``start`` launches a helper process that compiles the
+``kernels.scoring`` group (the matcher and the proposal: about half of the work) into the cache,
+and ``finish`` compiles the other kernels here meanwhile, then waits for the helper. The run that
+follows loads everything from the cache. Nothing here changes what a kernel computes: the same
+functions are compiled for the same types, earlier. Whatever goes wrong (no list for the family,
+a signature the list does not have, a helper that fails) only costs the parallelism: the run then
+compiles what it needs as before.
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+SIGNATURES_FILE = Path(__file__).with_name("kernel_signatures.json")
+HELPER_GROUP = "scoring"  # the kernels module the helper compiles; the caller compiles the others
+HELPER_TIMEOUT_S = 600
+
+
+def encode(sig) -> list:
+    """A numba signature (a tuple of types) as JSON: 'float64', 'int64', 'bool' or
+    ['array', dtype, ndim, layout]."""
+    from numba.core import types
+
+    out = []
+    for t in sig:
+        if isinstance(t, types.Array):
+            out.append(["array", str(t.dtype), int(t.ndim), t.layout])
+        elif isinstance(t, (types.Float, types.Integer, types.Boolean)):
+            out.append(str(t))
+        else:
+            raise TypeError(f"no JSON form for the numba type {t!r}")
+    return out
+
+
+def decode(spec: list) -> tuple:
+    from numba.core import types
+
+    def one(s):
+        if isinstance(s, list) and s and s[0] == "array":
+            return types.Array(getattr(types, s[1]) if s[1] != "bool" else types.boolean, int(s[2]), s[3])
+        return types.boolean if s == "bool" else getattr(types, s)
+
+    return tuple(one(s) for s in spec)
+
+
+def signatures(family: str) -> dict:
+    """{'module.function': [signature spec, ...]} of ``family`` (an estimator name); {} when unlisted."""
+    try:
+        data = json.loads(SIGNATURES_FILE.read_text())
+    except (OSError, ValueError):
+        return {}
+    return data.get("families", {}).get(family, {})
+
+
+def _dispatcher(key: str):
+    import importlib
+
+    mod, fn = key.split(".", 1)
+    return getattr(importlib.import_module(f"algorithms.kernels.{mod}"), fn)
+
+
+def compile_group(family: str, helper_group: bool) -> int:
+    """Compile (or load from the cache) the listed kernels of ``family``: those of the helper's
+    module when ``helper_group``, else the others. Returns how many signatures were prepared."""
+    n = 0
+    for key, specs in signatures(family).items():
+        if (key.split(".", 1)[0] == HELPER_GROUP) != helper_group:
+            continue
+        try:
+            disp = _dispatcher(key)
+            for spec in specs:
+                disp.compile(decode(spec))
+                n += 1
+        except Exception:  # noqa: BLE001 - only the parallelism is lost; the run compiles what it needs
+            continue
+    return n
+
+
+def cold() -> bool:
+    """Whether the compile cache holds no matcher yet (a first run on this install or code version)."""
+    try:
+        from algorithms.kernels import scoring
+
+        return not Path(scoring.scan_match._cache._cache_file._index_path).exists()
+    except Exception:  # noqa: BLE001 - numba's cache internals: unknown means do not start anything
+        return False
+
+
+def start(family: str):
+    """Launch the helper when the cache is cold, the family's kernels are listed and there is a
+    second core; returns its process, or None."""
+    if (os.cpu_count() or 1) < 2 or not signatures(family) or not cold():
+        return None
+    try:
+        return subprocess.Popen([sys.executable, "-m", "bench.cli.precompile", family], stdin=subprocess.DEVNULL,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    except OSError:
+        return None
+
+
+def finish(helper, family: str) -> None:
+    """Compile the non-helper kernels here, then wait for the helper (a helper that fails or
+    hangs is given up on: the run compiles what is missing)."""
+    if helper is None:
+        return
+    try:
+        compile_group(family, helper_group=False)
+        helper.wait(timeout=HELPER_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        helper.kill()
+    except BaseException:
+        helper.kill()
+        raise
+
+
+if __name__ == "__main__":
+    compile_group(sys.argv[1], helper_group=True)

@@ -1,0 +1,53 @@
+"""A first run's kernels compiled on two cores (bench/cli/precompile.py): the list of kernels and
+their argument types is current, the helper fills a cold cache, and a warm one starts nothing."""
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from bench.cli import precompile
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_signatures_round_trip_through_json():
+    from numba.core import types
+
+    sig = (types.Array(types.float32, 4, "C"), types.Array(types.int64, 1, "C"), types.Array(types.boolean, 3, "C"),
+           types.float64, types.int64, types.boolean)
+    assert precompile.decode(precompile.encode(sig)) == sig
+    with pytest.raises(TypeError, match="no JSON form"):
+        precompile.encode((types.unicode_type,))
+
+
+def test_the_kernel_list_is_what_each_familys_warm_up_compiles():
+    """bench/cli/kernel_signatures.json against a fresh warm-up of every family it lists: a kernel
+    whose arguments changed type would otherwise be compiled twice on a first run."""
+    p = subprocess.run([sys.executable, str(ROOT / "scripts" / "kernel_signatures.py"), "--check"], capture_output=True,
+                       text=True, cwd=ROOT, timeout=1200)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert set(precompile.signatures("fastslam")) >= {"scoring.scan_match", "scoring.gaussian_proposal",
+                                                       "tilemap.integrate_scans"}
+    assert precompile.signatures("no-such-estimator") == {}
+
+
+def test_a_cold_cache_is_filled_by_the_helper_and_a_warm_one_starts_nothing(tmp_path):
+    if (os.cpu_count() or 1) < 2:
+        pytest.skip("one core: the helper is not started")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    code = ("from bench.cli import precompile as p\n"
+            "assert p.cold()\n"
+            "h = p.start('fastslam')\n"
+            "assert h is not None\n"
+            "p.finish(h, 'fastslam')\n"
+            "assert h.returncode == 0 and not p.cold()\n")
+    r = subprocess.run([sys.executable, "-c", code], env=env, cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr
+    assert any((tmp_path / "numba").rglob("scoring.scan_match-*.nbi"))  # written by the helper process
+    assert any((tmp_path / "numba").rglob("tilemap.integrate_scans-*.nbi"))  # and by the caller
+    again = ("from bench.cli import precompile as p\n"
+             "assert not p.cold() and p.start('fastslam') is None\n")
+    r = subprocess.run([sys.executable, "-c", again], env=env, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
