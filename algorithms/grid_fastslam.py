@@ -65,8 +65,16 @@ LOOP_AGE_RANGES = 2.0
 # the correlative loop search on recorded data: when the best particle's match explains under half
 # its beams by old cells, shift the scan up to 2 m and turn it up to 10 degrees over those cells
 # (Olson's correlative matching, on a hit mask) and snap every particle to a pose that explains
-# nine tenths of them, if no pose elsewhere comes close (docs/real-data.md: measured on ACES and Intel)
+# nine tenths of them, if no pose elsewhere comes close (docs/real-data.md: measured on ACES and Intel).
+# In simulation the same search runs for a sensor precise to under a cell; a noisy one keeps it
+# off (the paper's 20-beam reference sensor runs as before).
 REAL_LOOP_REACH = 2.0
+# a scanner whose beams cover over 270 degrees sees behind it the corridor it has just driven, which
+# no old cell can explain: its loop search counts its fractions over the beams less those only the
+# map made since explains (at least half the scan). On corridor_ring (lidar-2d, 360 degrees) this
+# closed the second lap in 8 of 10 seeds (docs/corridors.md). A CARMEN log's 180 degrees keep the
+# plain count: with the discount, Intel seed 0 accepted a false loop (0.032 -> 0.53 m)
+LOOP_BEHIND_FOV = 270.0
 # a precise sensor (range sigma under a cell): the particle keeps its matched pose and each
 # update's importance weight is tempered, since its beams' errors are far from independent
 PRECISE_WEIGHT_GAIN = 0.3
@@ -130,12 +138,13 @@ class GridFastSLAM(Estimator):
         loop_iterations: int = 10  # hill-climbing moves of the loop level (at the first level's steps)
         loop_min_fraction: float = 0.5  # keep the loop level's move when at least this fraction of beams ends near an old cell
         loop_ratio: float = 4.0  # ... and the loop hypothesis explains over this many times the beams by old cells that the plain match does
-        loop_reach: float = -1.0  # m: the correlative loop search shifts the scan this far in x and y over the old cells; 0: off; -1: 2 on recorded data, 0 in simulation
+        loop_reach: float = -1.0  # m: the correlative loop search shifts the scan this far in x and y over the old cells; 0: off; -1: 2 on recorded data and for a sensor precise to under a cell, else 0
         loop_turn: float = 10.0  # deg: ... and turns it this far
         loop_hit: float = 0.1  # m: an end point within this of an old occupied cell is explained by the old map
         loop_accept: float = 0.9  # the search's pose must explain this fraction of the beams by old cells ...
         loop_gain: float = 0.4  # ... this much more than the plain match (the search runs only when the plain match explains under accept - gain) ...
         loop_unique: float = 0.15  # ... and beat the best pose elsewhere (over 4 hits away) by this fraction of the beams
+        loop_recent: int = -1  # 1: those fractions are of the beams less the ones only the map made since explains (at most half the scan); 0: of every beam; -1: 1 for a scanner that sees behind it (over 270 deg), else 0
         blind_ratio: float = -1.0  # keep the motion sample along the directions where the scan's information is under this many times the motion model's (kernels.degeneracy); 0: off; -1: 0.1 when the matcher seeks the likelihood's mode (match_prior 0: a sensor precise to under a cell), else 0 (its mode has the motion prior already)
         proposal_samples: int = 20
         proposal_draw: str = "auto"  # "gaussian": draw the new pose from the fitted Gaussian; "mode": keep the matched pose (GMapping); "auto": mode for a sensor precise to under a cell
@@ -271,7 +280,9 @@ class GridFastSLAM(Estimator):
         self.loop_window = int(loop_window)
         if self.loop_window > 0:
             self.loop_mp[sc.SIGMA] = sigma * max(self.loop_window, window) / window
-        self.loop_reach = float(c.loop_reach) if c.loop_reach >= 0 else (REAL_LOOP_REACH if rec else 0.0)
+        self.loop_reach = float(c.loop_reach) if c.loop_reach >= 0 else (REAL_LOOP_REACH if rec or precise else 0.0)
+        span = float(np.ptp(lid.angles)) if len(lid.angles) > 1 else 0.0
+        self.loop_recent = bool(c.loop_recent) if c.loop_recent >= 0 else span > math.radians(LOOP_BEHIND_FOV)
         self.loop_off = self.loop_mp.copy()
         self.loop_off[sc.WIN] = 0.0
         self.travel = 0.0  # odometry path length so far (m): the stamp of the cells a scan hits first
@@ -360,6 +371,12 @@ class GridFastSLAM(Estimator):
         pool, table = self.maps.pool, self.maps.table
         n0, v = ls.old_fraction(pool, table, b, x, y, th, ranges, self.ca, self.sa, self.bidx, ox, oy, res, rows, cols,
                                 mp[sc.MAXR], mp[sc.MINR], hit, oldest)
+        if self.loop_recent and v > 0:
+            # a scanner that sees behind it always sees the path it has just driven, which no old
+            # cell explains: judge the search on the beams the old map can speak to
+            m = ls.recent_only(pool, table, b, x, y, th, ranges, self.ca, self.sa, self.bidx, ox, oy, res, rows, cols,
+                               mp[sc.MAXR], mp[sc.MINR], hit, oldest)
+            v = max(v - m, (v + 1) // 2)
         if v == 0 or n0 >= (c.loop_accept - c.loop_gain) * v:
             return None
         reach = int(math.ceil(self.loop_reach / res))

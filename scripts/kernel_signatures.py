@@ -62,6 +62,10 @@ def family_signatures(family: str) -> dict:
 def current() -> dict:
     import numba
 
+    # a kernel compiled afresh also lists the helpers it calls, one loaded from the compile cache
+    # only itself: a first pass fills the cache, so that the list does not depend on its state
+    for f in FAMILIES:
+        family_signatures(f)
     return {"numba": numba.__version__, "families": {f: family_signatures(f) for f in FAMILIES}}
 
 

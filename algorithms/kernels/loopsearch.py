@@ -10,6 +10,8 @@ scored by how many beam end points fall within ``hit`` of a cell first hit long 
 - ``old_mask``: the old occupied cells (log-odds > 0, stamp < oldest) of one particle in a crop.
 - ``old_fraction``: how many of a pose's beams end in a cell within ``hit`` cells of an old
   occupied cell, read from the tiles (no crop needed): the search's count for the unshifted scan.
+- ``recent_only``: how many of a pose's beams end near an occupied cell of the particle's map but
+  near no old one: what only the map made since ``oldest`` explains.
 - ``correlate``: hit counts of every (turn, row shift, column shift) of a scan over a near-mask.
 """
 from __future__ import annotations
@@ -84,6 +86,49 @@ def old_fraction(pool, table, p, x, y, th, ranges, ca, sa, bidx, ox, oy, res, ro
         if found:
             n += 1
     return n, v
+
+
+@njit(cache=True)
+def recent_only(pool, table, p, x, y, th, ranges, ca, sa, bidx, ox, oy, res, rows, cols, max_range, min_range,
+                hit, oldest):
+    """Beams of the pose (x, y, th) whose end point's cell lies within ``hit`` cells of an occupied
+    cell of particle p's map and of no old one (stamp below ``oldest``): the beams only the map
+    made since then explains, as ``old_fraction`` counts them (the same cells and validity)."""
+    c = np.cos(th)
+    s = np.sin(th)
+    h2 = hit * hit
+    r_cells = int(np.floor(hit))
+    m = 0
+    for kk in range(bidx.shape[0]):
+        k = bidx[kk]
+        r = ranges[k]
+        if r >= max_range or r < min_range or r != r:
+            continue
+        cj = int(np.floor((x + r * (c * ca[k] - s * sa[k]) - ox) / res))
+        ci = int(np.floor((y + r * (s * ca[k] + c * sa[k]) - oy) / res))
+        old = False
+        new = False
+        for di in range(-r_cells, r_cells + 1):
+            i = ci + di
+            if old:
+                break
+            if i < 0 or i >= rows:
+                continue
+            for dj in range(-r_cells, r_cells + 1):
+                j = cj + dj
+                if j < 0 or j >= cols or di * di + dj * dj > h2:
+                    continue
+                t = table[p, i >> TILE_SHIFT, j >> TILE_SHIFT]
+                li = i & TILE_MASK
+                lj = j & TILE_MASK
+                if pool[t, LOGODDS, li, lj] > 0:
+                    if pool[t, STAMP, li, lj] < oldest:
+                        old = True
+                        break
+                    new = True
+        if new and not old:
+            m += 1
+    return m
 
 
 @njit(cache=True, parallel=PARALLEL)

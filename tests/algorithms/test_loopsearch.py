@@ -159,10 +159,11 @@ def _box_ranges(pose, angles, walls):
     return np.where(np.isfinite(out), out, 50.0)
 
 
-def _estimator(walls, true, **params):
+def _estimator(walls, true, angles=None, **params):
     """A recorded-data fastslam with 3 particles whose shared old map (stamp 0) is the scan of
-    ``walls`` from ``true``, and whose travel is 100 m, so that those cells count as old."""
-    angles = np.radians(np.arange(-90.0, 90.5, 1.0))
+    ``walls`` from ``true``, and whose travel is 100 m, so that those cells count as old. The
+    scanner covers 180 degrees unless ``angles`` are given."""
+    angles = np.radians(np.arange(-90.0, 90.5, 1.0)) if angles is None else angles
     setup = Setup(initial_pose=np.zeros(3), map_spec=MapSpec(RES, (-2.0, -2.0), (240, 480)),
                   lidar=LidarSpec(angles=angles, max_range=50.0, range_sigma=0.01), recorded=True)
     est = ESTIMATORS.create("fastslam", particles=3, **params)
@@ -203,18 +204,55 @@ def test_the_loop_search_snaps_particles_drifted_beyond_the_matcher_back_to_the_
     assert np.abs(err[:, :2]).max() < 0.0125 and np.abs(err[:, 2]).max() < math.radians(0.36)
     # a particle that tracks the old map: the search does not run
     assert _search(est, true + spread, ranges, oldest) is None
-    # on by default on recorded data (this setup), off in simulation; not before the robot has
-    # travelled loop_age
+    # on by default on recorded data (this setup) and in simulation for a sensor precise to under
+    # a cell, off in simulation for a noisy one; not before the robot has travelled loop_age
     est0, _ = _estimator(ROOM, true)
-    assert est0.loop_reach == 2.0
+    assert est0.loop_reach == 2.0 and not est0.loop_recent  # a 180-degree scanner sees nothing behind it
     sim = ESTIMATORS.create("fastslam")
     sim.reset(dataclasses.replace(est0.setup, recorded=False), np.random.default_rng(0))
+    assert sim.loop_reach == 2.0
+    noisy = dataclasses.replace(est0.setup, recorded=False, lidar=dataclasses.replace(est0.setup.lidar, range_sigma=0.1))
+    sim.reset(noisy, np.random.default_rng(0))
     assert sim.loop_reach == 0.0
     est2, _ = _estimator(ROOM, true, loop_reach=2.0, loop_age=200.0)
     assert _search(est2, matched, ranges, est2.travel - est2.loop_age) is None
     # beyond its reach it finds nothing that explains the scan
     est3, _ = _estimator(ROOM, true, loop_reach=0.5)
     assert _search(est3, matched, ranges, oldest) is None
+
+
+def test_a_scanner_that_sees_behind_it_is_judged_on_the_beams_the_old_map_can_explain():
+    """A 360-degree scanner comes back into an old room from a corridor it has just mapped, 1.4 m
+    and 3 degrees off. Through the door behind it, a fifth of its beams end on the corridor's
+    walls, which only the recent map holds: no pose explains nine tenths of the scan by old cells,
+    and counted over every beam the search refuses the loop. Counted over the beams the old map can
+    speak to (the default for a scanner that sees behind it) it snaps back to the room."""
+    room = ((0.0, 0.0, 6.0, 0.0), (0.0, 4.0, 6.0, 4.0), (0.0, 0.0, 0.0, 4.0), (6.0, 0.0, 6.0, 1.2),
+            (6.0, 2.8, 6.0, 4.0), (2.0, 3.0, 2.0, 4.0))  # a door 1.6 m wide in the right wall
+    corridor = ((6.0, 1.2, 16.0, 1.2), (6.0, 2.8, 16.0, 2.8))
+    angles = np.radians(np.arange(-180.0, 180.0, 1.0))
+    true = np.array([4.8, 2.0, math.pi - 0.1])  # facing into the room, the door behind
+    drift = np.array([-1.2, 0.7, math.radians(-3.0)])
+    matched = np.ascontiguousarray(np.tile(true + drift, (3, 1)) + [[0.0, 0.0, 0.0], [0.02, 0.0, 0.0], [0.0, -0.02, 0.0]])
+    full = _box_ranges(true, angles, room + corridor)
+    behind = full < _box_ranges(true, angles, room) - 1e-9  # the beams that end on the corridor
+    results = {}
+    for recent in (0, -1):
+        est, _ = _estimator(room, true, angles=angles, loop_reach=2.0, loop_recent=recent)
+        # the corridor, mapped lately by the drifted particles: the map they made since the old one
+        est.maps.integrate(matched[:1], np.where(behind, full, 50.0), est.ca, est.sa, est.max_range,
+                           est.usable_range, particles=np.array([0]), stamp=99.0)
+        est.maps.resample(np.zeros(3, dtype=np.int64))
+        est.best = 0
+        results[recent] = (est.loop_recent, _search(est, matched, full, est.travel - est.loop_age))
+    assert 0.12 < behind.mean() < 0.3
+    assert results[0] == (False, None)
+    on, out = results[-1]
+    assert on
+    assert out is not None
+    err = out - true
+    err[:, 2] = (err[:, 2] + math.pi) % (2 * math.pi) - math.pi
+    assert np.abs(err[:, :2]).max() < 0.03 and np.abs(err[:, 2]).max() < math.radians(0.5)
 
 
 def test_the_loop_search_does_not_snap_along_a_corridor_it_cannot_place():
