@@ -371,6 +371,7 @@ class GridFastSLAM(Estimator):
         pool, table = self.maps.pool, self.maps.table
         n0, v = ls.old_fraction(pool, table, b, x, y, th, ranges, self.ca, self.sa, self.bidx, ox, oy, res, rows, cols,
                                 mp[sc.MAXR], mp[sc.MINR], hit, oldest)
+        full = v  # uniqueness is judged on every beam: the discount must not make a weak peak unique
         if self.loop_recent and v > 0:
             # a scanner that sees behind it always sees the path it has just driven, which no old
             # cell explains: judge the search on the beams the old map can speak to
@@ -416,7 +417,7 @@ class GridFastSLAM(Estimator):
         ii, jj = np.mgrid[0:2 * reach + 1, 0:2 * reach + 1]
         elsewhere = (ii - ti) ** 2 + (jj - tj) ** 2 > (4 * hit) ** 2
         second = int(best2d[elsewhere].max()) if elsewhere.any() else 0
-        if top - second < c.loop_unique * v:
+        if top - second < c.loop_unique * full:
             return None
         if top < c.loop_accept * v or top - n0 < c.loop_gain * v:
             return None
