@@ -143,8 +143,8 @@ class GridFastSLAM(Estimator):
         loop_hit: float = 0.1  # m: an end point within this of an old occupied cell is explained by the old map
         loop_accept: float = 0.9  # the search's pose must explain this fraction of the beams by old cells ...
         loop_gain: float = 0.4  # ... this much more than the plain match (the search runs only when the plain match explains under accept - gain) ...
-        loop_unique: float = 0.15  # ... and beat the best pose elsewhere (over 4 hits away) by this fraction of the beams
-        loop_recent: int = -1  # 1: those fractions are of the beams less the ones only the map made since explains (at most half the scan); 0: of every beam; -1: 1 for a scanner that sees behind it (over 270 deg), else 0
+        loop_unique: float = 0.15  # ... and beat the best pose elsewhere (over 4 hits away) by this fraction of every beam
+        loop_recent: int = -1  # 1: the accept and gain fractions are of the beams less the ones only the map made since explains (at most half the scan; the unique margin stays of every beam); 0: of every beam; -1: 1 for a scanner that sees behind it (over 270 deg), else 0
         blind_ratio: float = -1.0  # keep the motion sample along the directions where the scan's information is under this many times the motion model's (kernels.degeneracy); 0: off; -1: 0.1 when the matcher seeks the likelihood's mode (match_prior 0: a sensor precise to under a cell), else 0 (its mode has the motion prior already)
         proposal_samples: int = 20
         proposal_draw: str = "auto"  # "gaussian": draw the new pose from the fitted Gaussian; "mode": keep the matched pose (GMapping); "auto": mode for a sensor precise to under a cell
@@ -283,6 +283,7 @@ class GridFastSLAM(Estimator):
         self.loop_reach = float(c.loop_reach) if c.loop_reach >= 0 else (REAL_LOOP_REACH if rec or precise else 0.0)
         span = float(np.ptp(lid.angles)) if len(lid.angles) > 1 else 0.0
         self.loop_recent = bool(c.loop_recent) if c.loop_recent >= 0 else span > math.radians(LOOP_BEHIND_FOV)
+        self.loop_counts = None  # the last loop search's counts (set by _loop_search once it counts poses)
         self.loop_off = self.loop_mp.copy()
         self.loop_off[sc.WIN] = 0.0
         self.travel = 0.0  # odometry path length so far (m): the stamp of the cells a scan hits first
@@ -361,6 +362,7 @@ class GridFastSLAM(Estimator):
         from .kernels import scoring as sc
 
         c = self.config
+        self.loop_counts = None  # (old hits at the plain match, beams, beams judged, best count, best elsewhere)
         mp = self.mp
         res = mp[sc.RES]
         rows, cols = int(mp[sc.ROWS]), int(mp[sc.COLS])
@@ -417,6 +419,7 @@ class GridFastSLAM(Estimator):
         ii, jj = np.mgrid[0:2 * reach + 1, 0:2 * reach + 1]
         elsewhere = (ii - ti) ** 2 + (jj - tj) ** 2 > (4 * hit) ** 2
         second = int(best2d[elsewhere].max()) if elsewhere.any() else 0
+        self.loop_counts = (int(n0), int(full), int(v), int(top), second)
         if top - second < c.loop_unique * full:
             return None
         if top < c.loop_accept * v or top - n0 < c.loop_gain * v:

@@ -221,29 +221,38 @@ def test_the_loop_search_snaps_particles_drifted_beyond_the_matcher_back_to_the_
     assert _search(est3, matched, ranges, oldest) is None
 
 
+BEHIND_ROOM = ((0.0, 0.0, 6.0, 0.0), (0.0, 4.0, 6.0, 4.0), (0.0, 0.0, 0.0, 4.0), (6.0, 0.0, 6.0, 1.2),
+               (6.0, 2.8, 6.0, 4.0), (2.0, 3.0, 2.0, 4.0))  # a door 1.6 m wide in the right wall
+BEHIND_CORRIDOR = ((6.0, 1.2, 16.0, 1.2), (6.0, 2.8, 16.0, 2.8))
+
+
+def _back_from_the_corridor(**params):
+    """A 360-degree scanner back in an old room, 1.4 m and 3 degrees off, from the corridor behind
+    its door, which the drifted particles mapped lately (the map they made since the old one):
+    (estimator, matched poses, scan, true pose, beams that end on the corridor)."""
+    angles = np.radians(np.arange(-180.0, 180.0, 1.0))
+    true = np.array([4.8, 2.0, math.pi - 0.1])  # facing into the room, the door behind
+    drift = np.array([-1.2, 0.7, math.radians(-3.0)])
+    matched = np.ascontiguousarray(np.tile(true + drift, (3, 1)) + [[0.0, 0.0, 0.0], [0.02, 0.0, 0.0], [0.0, -0.02, 0.0]])
+    full = _box_ranges(true, angles, BEHIND_ROOM + BEHIND_CORRIDOR)
+    behind = full < _box_ranges(true, angles, BEHIND_ROOM) - 1e-9
+    est, _ = _estimator(BEHIND_ROOM, true, angles=angles, loop_reach=2.0, **params)
+    est.maps.integrate(matched[:1], np.where(behind, full, 50.0), est.ca, est.sa, est.max_range,
+                       est.usable_range, particles=np.array([0]), stamp=99.0)
+    est.maps.resample(np.zeros(3, dtype=np.int64))
+    est.best = 0
+    return est, matched, full, true, behind
+
+
 def test_a_scanner_that_sees_behind_it_is_judged_on_the_beams_the_old_map_can_explain():
     """A 360-degree scanner comes back into an old room from a corridor it has just mapped, 1.4 m
     and 3 degrees off. Through the door behind it, a fifth of its beams end on the corridor's
     walls, which only the recent map holds: no pose explains nine tenths of the scan by old cells,
     and counted over every beam the search refuses the loop. Counted over the beams the old map can
     speak to (the default for a scanner that sees behind it) it snaps back to the room."""
-    room = ((0.0, 0.0, 6.0, 0.0), (0.0, 4.0, 6.0, 4.0), (0.0, 0.0, 0.0, 4.0), (6.0, 0.0, 6.0, 1.2),
-            (6.0, 2.8, 6.0, 4.0), (2.0, 3.0, 2.0, 4.0))  # a door 1.6 m wide in the right wall
-    corridor = ((6.0, 1.2, 16.0, 1.2), (6.0, 2.8, 16.0, 2.8))
-    angles = np.radians(np.arange(-180.0, 180.0, 1.0))
-    true = np.array([4.8, 2.0, math.pi - 0.1])  # facing into the room, the door behind
-    drift = np.array([-1.2, 0.7, math.radians(-3.0)])
-    matched = np.ascontiguousarray(np.tile(true + drift, (3, 1)) + [[0.0, 0.0, 0.0], [0.02, 0.0, 0.0], [0.0, -0.02, 0.0]])
-    full = _box_ranges(true, angles, room + corridor)
-    behind = full < _box_ranges(true, angles, room) - 1e-9  # the beams that end on the corridor
     results = {}
     for recent in (0, -1):
-        est, _ = _estimator(room, true, angles=angles, loop_reach=2.0, loop_recent=recent)
-        # the corridor, mapped lately by the drifted particles: the map they made since the old one
-        est.maps.integrate(matched[:1], np.where(behind, full, 50.0), est.ca, est.sa, est.max_range,
-                           est.usable_range, particles=np.array([0]), stamp=99.0)
-        est.maps.resample(np.zeros(3, dtype=np.int64))
-        est.best = 0
+        est, matched, full, true, behind = _back_from_the_corridor(loop_recent=recent)
         results[recent] = (est.loop_recent, _search(est, matched, full, est.travel - est.loop_age))
     assert 0.12 < behind.mean() < 0.3
     assert results[0] == (False, None)
@@ -253,6 +262,26 @@ def test_a_scanner_that_sees_behind_it_is_judged_on_the_beams_the_old_map_can_ex
     err = out - true
     err[:, 2] = (err[:, 2] + math.pi) % (2 * math.pi) - math.pi
     assert np.abs(err[:, :2]).max() < 0.03 and np.abs(err[:, 2]).max() < math.radians(0.5)
+
+
+def test_the_discount_does_not_lower_the_uniqueness_margin():
+    """The discount lowers the bar for explaining the scan, not for the peak standing out: the best
+    pose must beat the best pose elsewhere by ``loop_unique`` of every beam. Judged on the
+    discounted count a weak peak passed as unique and a false closure followed (the noise suite's
+    ``scene_2``, ``fastslam-pso-cw``, ``dropouts:0.2``, seed 0: 0.38 -> 0.98 m)."""
+    est, matched, full, true, _ = _back_from_the_corridor(loop_unique=0.0)
+    oldest = est.travel - est.loop_age
+    assert _search(est, matched, full, oldest) is not None
+    n0, beams, judged, top, second = est.loop_counts
+    assert judged < beams  # the discount is on
+    margin = top - second
+    assert margin > 0
+    # a threshold the margin meets on the discounted count but not on every beam: refused
+    est.config.loop_unique = 0.5 * (margin / beams + margin / judged)
+    assert _search(est, matched, full, oldest) is None
+    assert est.loop_counts[3:] == (top, second)  # the same search, refused on the margin alone
+    est.config.loop_unique = 0.99 * margin / beams
+    assert _search(est, matched, full, oldest) is not None
 
 
 def test_the_loop_search_does_not_snap_along_a_corridor_it_cannot_place():
