@@ -70,7 +70,9 @@ sc = _Lazy("algorithms.kernels.scoring")
 _motion = _Lazy("algorithms.kernels.motion")
 _tilemaps = _Lazy("algorithms.tilemaps")
 
-REAL_ODOM_WEIGHT = 0.1  # Intel 0.048 m, ACES 0.047 m (docs/graph-slam.md)
+REAL_ODOM_WEIGHT = 0.1  # without submap factors: Intel 0.048 m, ACES 0.047 m (docs/graph-slam.md)
+REAL_SUBMAP_FACTORS = False
+REAL_ODOM_WEIGHT_SUBMAP = 1.0  # with them the odometry is its own factor: the motion model's information as it is
 SIM_ODOM_WEIGHT = 10.0  # scene_2 lidar-2d ATE 0.29 m against 2.28 m with 0.1; scene_1 reference 0.40 against 0.47
 # the loop factors' Cauchy parameter (whitened units). Recorded data: 1. A real scan's beam errors are
 # correlated (the same wall, the same calibration), so a loop's Hessian overstates its certainty and
@@ -135,7 +137,8 @@ class GraphSLAM(Estimator):
         match_prior: float = -1.0  # as the filter's: -1: 0 (likelihood's mode) for a precise sensor, 0.5 x log-likelihood + motion prior for a noisy one
         match_min_fraction: float = 0.3  # a match explaining fewer beams is not a factor (odometry only)
         match_info: float = 1.0  # factor on the match's Hessian (beams' errors are correlated: < 1 tempers it)
-        odom_weight: float = -1.0  # the odometry's information added to a match factor, as a multiple of the motion model's; -1: 0.1 on recorded data, 10 in simulation (scene_2 lidar-2d ATE 2.28 -> 0.29 m)
+        odom_weight: float = -1.0  # the odometry's information (its own factor with submap_factors, else added to the match factor), as a multiple of the motion model's; -1: recorded data 1 with submap factors, 0.1 without; 10 in simulation (scene_2 lidar-2d ATE 2.28 -> 0.29 m)
+        submap_factors: int = -1  # 1: the match is a factor from the first node of the submap it was matched in (Cartographer's node-to-submap constraint) and the odometry its own factor from the previous node; 0: one factor from the previous node (the match's information plus odom_weight of the odometry's); -1: SUBMAP_FACTORS by data kind
         min_std_xy: float = 0.005  # m: floor of a match factor's standard deviation
         min_std_theta: float = 0.002  # rad
         loop: bool = True
@@ -195,7 +198,9 @@ class GraphSLAM(Estimator):
         self.submap_nodes = c.submap_nodes if c.submap_nodes > 0 else (20 if rec else 40)
         # a simulation's motion model is its true odometry noise, and a matched pose slides along a
         # corridor that the Hessian sees as only weakly constrained: there the odometry weighs more
-        self.odom_weight = float(c.odom_weight) if c.odom_weight >= 0 else (REAL_ODOM_WEIGHT if rec else SIM_ODOM_WEIGHT)
+        self.submap_factors = bool(c.submap_factors) if c.submap_factors >= 0 else (REAL_SUBMAP_FACTORS if rec else False)
+        real_w = REAL_ODOM_WEIGHT_SUBMAP if self.submap_factors else REAL_ODOM_WEIGHT
+        self.odom_weight = float(c.odom_weight) if c.odom_weight >= 0 else (real_w if rec else SIM_ODOM_WEIGHT)
         self.robust_k = float(c.robust_k) if c.robust_k > 0 else (REAL_ROBUST_K if rec else SIM_ROBUST_K)
         self.loop_confirm = int(c.loop_confirm) if c.loop_confirm >= 0 else (REAL_LOOP_CONFIRM if rec else 0)
         def beams(ang):  # what the kernels take of a geometry (a scanner may change it from scan to scan)
@@ -628,10 +633,20 @@ class GraphSLAM(Estimator):
                 # one factor: the match, its information from the curvature of the match score, plus
                 # odom_weight of the odometry's for the directions the scan leaves free (a corridor)
                 pose = self._from_sub(s, m)
-                info = self._information(s, m) + self.odom_weight * odom_info
-                rel = se2_between(self.est[j], pose)
-                self._add(gtsam.BetweenFactorPose2(J, X, gtsam.Pose2(*rel), gtsam.noiseModel.Gaussian.Information(info)),
-                          j, i, "match")
+                if self.submap_factors:
+                    A = gtsam.symbol("x", s.anchor)
+                    rel = se2_between(s.build, m)
+                    self._add(gtsam.BetweenFactorPose2(A, X, gtsam.Pose2(*rel),
+                                                       gtsam.noiseModel.Gaussian.Information(self._information(s, m))),
+                              s.anchor, i, "match")
+                    self._add(gtsam.BetweenFactorPose2(J, X, gtsam.Pose2(*delta),
+                                                       gtsam.noiseModel.Gaussian.Information(self.odom_weight * odom_info)),
+                              j, i, "odom")
+                else:
+                    info = self._information(s, m) + self.odom_weight * odom_info
+                    rel = se2_between(self.est[j], pose)
+                    self._add(gtsam.BetweenFactorPose2(J, X, gtsam.Pose2(*rel), gtsam.noiseModel.Gaussian.Information(info)),
+                              j, i, "match")
             else:  # too few beams found the submap: the odometry alone
                 pose = pred
                 self._add(gtsam.BetweenFactorPose2(J, X, gtsam.Pose2(*delta), gtsam.noiseModel.Gaussian.Information(odom_info)),

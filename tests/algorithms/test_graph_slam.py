@@ -164,3 +164,23 @@ def test_a_loop_enters_the_graph_only_when_the_next_one_to_the_same_submap_agree
     assert est.loops_unconfirmed == 1  # node 3's left the window unconfirmed
     est.loop_confirm = 0  # simulation's default: every match enters at once
     assert [j for _, j, _, _ in est._confirmed([loop(7, (1.0, 0.0, 0.0))], 7)] == [7]
+
+
+def test_submap_factors_tie_each_match_to_the_first_node_of_its_submap():
+    """With ``submap_factors`` a node's match is a factor from the first node of the submap it was
+    matched in (the grid's frame moves with that node), and the odometry is its own factor from the
+    previous node; without, the match is one factor from the previous node."""
+    ds = dataset_for("scene_1", seed=0).truncated(80)
+    est, _, path = _run(ds, submap_factors=1, submap_nodes=10, loop=False)
+    n = est.summary()["nodes"]
+    anchors = {s.anchor for s in est.submaps}
+    match = [(a, b) for a, b, k in est.edges if k == "match"]
+    odom = {(a, b) for a, b, k in est.edges if k == "odom"}
+    assert len(match) > n // 2
+    assert all(a in anchors and a < b for a, b in match)
+    assert sum(b - a > 1 for a, b in match) > len(match) // 2  # most anchors are not the node before
+    assert {(i - 1, i) for i in range(1, n)} <= odom
+    plain, _, plain_path = _run(ds, submap_factors=0, submap_nodes=10, loop=False)
+    assert all(b - a == 1 for a, b, k in plain.edges if k in ("match", "odom"))
+    # the paper's 20-beam sensor is a poor front end either way (0.53 m against 0.57 m here)
+    assert np.isfinite(path).all() and _ate(path, ds.gt) <= 1.2 * _ate(plain_path, ds.gt)
