@@ -47,6 +47,7 @@ COLUMNS: list[Column] = [
     _C("run_id", "run id", type=str), _C("code_version", "code version (content hash)", type=str),
     _C("git_commit", "git commit", type=str), _C("spec", "run spec (JSON)", type=str),
     _C("environment", "Python and library versions", type=str),
+    _C("machine", "processor and usable cores", type=str),
     # trajectory accuracy against a ground-truth trajectory
     _C("ate_rmse", "ATE RMSE", "m", "lower", "accuracy"), _C("ate_mean", "ATE mean", "m", "lower", "accuracy"),
     _C("ate_median", "ATE median", "m", "lower", "accuracy"), _C("ate_max", "ATE max", "m", "lower", "accuracy"),

@@ -101,6 +101,20 @@ def environment_note(df) -> str:
     return ", run with " + "; and with ".join(f"{e} ({c} run{'s' if c != 1 else ''})" for e, c in counts.items())
 
 
+def machine_note(df) -> str:
+    """', on AMD EPYC, 2 cores' from the runs' recorded machines (several are each named with their
+    run count); '' when no run recorded one (runs from before the field)."""
+    if "machine" not in df:
+        return ""
+    m = df["machine"].where(df["machine"].notna() & (df["machine"].astype(str) != ""), None)
+    counts = m.fillna("not recorded").value_counts()
+    if list(counts.index) == ["not recorded"]:
+        return ""
+    if len(counts) == 1:
+        return f", on {counts.index[0]}"
+    return ", on " + "; and on ".join(f"{e} ({c} run{'s' if c != 1 else ''})" for e, c in counts.items())
+
+
 def _inline_html(text):
     t = html.escape(text)
     import re
@@ -202,7 +216,7 @@ def render_report(results, out=None, title=None, suite_description: str = "") ->
     commits = ", ".join(sorted(set(map(str, df["git_commit"].dropna())))) if "git_commit" in df else ""
     code = (f"code version {code} (a content hash of the code that decides the results, not a git commit)"
             + (f", git commit {commits}" if commits else "")) if code else ""
-    code += environment_note(df)
+    code += environment_note(df) + machine_note(df)
     doc.p((suite_description + "\n\n" if suite_description else "") +
           f"{len(df)} runs: {n.get('ok', 0)} ok, {n.get('failed', 0)} failed, {n.get('timeout', 0)} timed out, "
           f"{n.get('skipped', 0)} skipped. Rendered {_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')} "

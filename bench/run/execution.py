@@ -13,7 +13,7 @@ import numpy as np
 
 from bench.errors import DataUnavailable
 from bench.run.memory import RunPeakMemory
-from bench.run.plugins import environment, load_plugin
+from bench.run.plugins import environment, load_plugin, machine
 
 
 class RunTimeout(Exception):
@@ -169,7 +169,7 @@ def base_record(spec) -> dict:
         "suite": spec.suite, "experiment": spec.experiment, "run": spec.name, "estimator": spec.estimator,
         "params": json.dumps(dict(spec.params), default=str), "dataset": spec.data.label, "dataset_kind": spec.data.kind,
         "sensor": spec.data.sensor, "noise": spec.data.noise, "odom_noise": spec.data.odom_noise, "seed": spec.seed,
-        "status": "ok", "error": "", "environment": environment(),
+        "status": "ok", "error": "", "environment": environment(), "machine": machine(),
     }
     for k, v in spec.params:
         rec[f"p_{k}"] = v

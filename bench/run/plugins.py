@@ -77,6 +77,30 @@ def environment() -> str:
     return "; ".join(parts)
 
 
+@functools.lru_cache(maxsize=1)
+def machine() -> str:
+    """The processor a run ran on and the cores it could use ('AMD EPYC, 2 cores'): CPU times
+    compare only within one machine, and the code version and library versions do not say which."""
+    import os
+    import platform
+
+    model = ""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.lower().startswith("model name"):
+                    model = line.partition(":")[2].strip()
+                    break
+    except OSError:
+        pass
+    model = " ".join((model or platform.processor() or platform.machine() or "unknown processor").split())
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 0
+    return f"{model}, {cores} core{'s' if cores != 1 else ''}"
+
+
 def code_version(plugins: tuple = ()) -> str:
     """Hash of the code and scene files that determine a run's result, and of the plugin files the
     runs load (an edited plugin makes its runs new ones)."""

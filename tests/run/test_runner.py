@@ -88,6 +88,12 @@ def test_run_writes_records_and_artefacts_and_resumes(tiny_suite, tmp_path):
 
     env = set(df["environment"])
     assert len(env) == 1 and f"numpy {metadata.version('numpy')}" in env.pop()
+    # ... and the processor and cores (CPU times compare only within one machine)
+    import os
+
+    n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    machines = set(df["machine"])
+    assert len(machines) == 1 and machines.pop().endswith(f", {n} core{'s' if n != 1 else ''}")
 
 
 def test_the_report_says_which_library_versions_its_runs_ran_with():
@@ -99,6 +105,15 @@ def test_the_report_says_which_library_versions_its_runs_ran_with():
     assert "(2 runs)" in mixed and "python 3.12.1; numpy 2.3.0 (1 run)" in mixed and "not recorded (1 run)" in mixed
     assert environment_note(pd.DataFrame({"environment": [None, None]})) == ""  # runs from before the field
     assert environment_note(pd.DataFrame({"ate_rmse": [0.1]})) == ""
+
+
+def test_the_report_says_which_machine_its_runs_ran_on():
+    from bench.report.document import machine_note
+
+    assert machine_note(pd.DataFrame({"machine": ["AMD EPYC, 2 cores"] * 3})) == ", on AMD EPYC, 2 cores"
+    two = machine_note(pd.DataFrame({"machine": ["AMD EPYC, 2 cores", "AMD EPYC, 2 cores", "Apple M2, 8 cores", None]}))
+    assert "AMD EPYC, 2 cores (2 runs)" in two and "Apple M2, 8 cores (1 run)" in two and "not recorded (1 run)" in two
+    assert machine_note(pd.DataFrame({"machine": [None]})) == "" and machine_note(pd.DataFrame({"ate_rmse": [0.1]})) == ""
 
 
 @pytest.mark.slow
