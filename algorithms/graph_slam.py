@@ -138,7 +138,7 @@ class GraphSLAM(Estimator):
         match_min_fraction: float = 0.3  # a match explaining fewer beams is not a factor (odometry only)
         match_info: float = 1.0  # factor on the match's Hessian (beams' errors are correlated: < 1 tempers it)
         odom_weight: float = -1.0  # the odometry's information (its own factor with submap_factors, else added to the match factor), as a multiple of the motion model's; -1: recorded data 1 with submap factors, 0.1 without; 10 in simulation (scene_2 lidar-2d ATE 2.28 -> 0.29 m)
-        submap_factors: int = -1  # 1: the match is a factor from the first node of the submap it was matched in (Cartographer's node-to-submap constraint) and the odometry its own factor from the previous node; 0: one factor from the previous node (the match's information plus odom_weight of the odometry's); -1: SUBMAP_FACTORS by data kind
+        submap_factors: int = -1  # 1: the match is a factor from the first node of the submap it was matched in (Cartographer's node-to-submap constraint) and the odometry its own factor from the previous node; 0: one factor from the previous node (the match's information plus odom_weight of the odometry's); -1: by data kind (REAL_SUBMAP_FACTORS, off in simulation)
         min_std_xy: float = 0.005  # m: floor of a match factor's standard deviation
         min_std_theta: float = 0.002  # rad
         loop: bool = True

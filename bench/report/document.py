@@ -86,33 +86,29 @@ class Doc:
         return "\n".join(parts)
 
 
-def environment_note(df) -> str:
-    """', run with python 3.11.7; numpy ...' from the runs' recorded library versions (several
-    environments are each named with their run count; runs recorded before versions were are
-    counted as 'not recorded'); '' when no run recorded them."""
-    if "environment" not in df:
+def _recorded_note(df, column: str, word: str) -> str:
+    """', <word> X' from what the runs recorded in ``column`` (several values are each named with
+    their run count; runs recorded before the field are counted as 'not recorded'); '' when no run
+    recorded one."""
+    if column not in df:
         return ""
-    env = df["environment"].where(df["environment"].notna() & (df["environment"].astype(str) != ""), None)
-    counts = env.fillna("not recorded").value_counts()
+    values = df[column].where(df[column].notna() & (df[column].astype(str) != ""), None)
+    counts = values.fillna("not recorded").value_counts()
     if list(counts.index) == ["not recorded"]:
         return ""
     if len(counts) == 1:
-        return f", run with {counts.index[0]}"
-    return ", run with " + "; and with ".join(f"{e} ({c} run{'s' if c != 1 else ''})" for e, c in counts.items())
+        return f", {word} {counts.index[0]}"
+    return f", {word} " + f"; and {word.split()[-1]} ".join(f"{e} ({c} run{'s' if c != 1 else ''})" for e, c in counts.items())
+
+
+def environment_note(df) -> str:
+    """', run with python 3.11.7; numpy ...' from the runs' recorded library versions."""
+    return _recorded_note(df, "environment", "run with")
 
 
 def machine_note(df) -> str:
-    """', on AMD EPYC, 2 cores' from the runs' recorded machines (several are each named with their
-    run count); '' when no run recorded one (runs from before the field)."""
-    if "machine" not in df:
-        return ""
-    m = df["machine"].where(df["machine"].notna() & (df["machine"].astype(str) != ""), None)
-    counts = m.fillna("not recorded").value_counts()
-    if list(counts.index) == ["not recorded"]:
-        return ""
-    if len(counts) == 1:
-        return f", on {counts.index[0]}"
-    return ", on " + "; and on ".join(f"{e} ({c} run{'s' if c != 1 else ''})" for e, c in counts.items())
+    """', on AMD EPYC, 2 cores' from the runs' recorded machines."""
+    return _recorded_note(df, "machine", "on")
 
 
 def _inline_html(text):
