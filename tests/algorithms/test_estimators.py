@@ -475,6 +475,27 @@ def test_the_likelihood_and_the_wall_test_follow_the_data_kind():
         ESTIMATORS.create("fastslam", free_prob=0.6)
 
 
+@pytest.mark.parametrize("name", ["fastslam", "graph-slam"])
+def test_the_front_check_is_on_only_where_the_likelihood_is_a_cell_wide(name):
+    """The free-side test is on by default for a precise sensor whose likelihood is a cell wide
+    (a simulated lidar-2d), off for a noisy one (the paper's sensor: 0.3 m) and on recorded data
+    (the likelihood's 0.15 m is the map's registration error: its walls are thicker than a cell);
+    front_check overrides it."""
+    import dataclasses
+
+    from algorithms.kernels import scoring as sc
+
+    lidar = dataset_for("scene_1", seed=0, sensor="lidar-2d").setup()
+    reference = dataset_for("scene_1", seed=0, sensor="reference").setup()
+    real = dataclasses.replace(lidar, recorded=True)
+    extra = {"particles": 2} if name == "fastslam" else {}
+    for setup, params, on in ((lidar, {}, 1.0), (reference, {}, 0.0), (real, {}, 0.0), (real, {"front_check": 1}, 1.0),
+                              (lidar, {"front_check": 0}, 0.0)):
+        est = ESTIMATORS.create(name, **extra, **params)
+        est.reset(setup, np.random.default_rng(0))
+        assert est.mp[sc.FRONT] == on, (setup.recorded, setup.lidar.range_sigma, params)
+
+
 def test_the_loop_hypothesis_is_tried_once_the_robot_has_travelled_its_age():
     """Off by default; with loop_window > 0 the matcher tries the loop hypothesis (old cells: first
     hit over loop_age m of travel ago, by default 2 usable ranges) once the robot has travelled

@@ -3,6 +3,7 @@ cells a scan's beams update (log-odds and the end points' mean position in each 
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -205,6 +206,31 @@ def test_a_beam_is_not_matched_to_a_wall_seen_from_behind():
         _, _, frac = sc.score_poses(maps.pool, maps.table, np.zeros(1, dtype=np.int64), pose, np.array([r]),
                                     np.cos(angles), np.sin(angles), np.arange(1, dtype=np.int64), mp, True)
         assert frac[0] == expect, (r, front)
+
+
+def test_on_a_wall_thicker_than_a_cell_the_front_check_places_a_forward_scan_short():
+    """A map whose wall is three cells deep (its end points spread in depth, as a real map's walls
+    are by the registration errors of the scans that built them), seen by a forward-looking fan of
+    beams whose end points fall on the wall's middle layer. Without the front check the best poses
+    put the end points on any of the three layers, centred on the true pose; with it only the wall's first layer counts (the others have an occupied
+    cell before them), so the best pose is a cell short of the truth: the bias that made the
+    matched motion short on recorded data, and why the check is off there."""
+    logodds = np.full(SHAPE, -1.0, dtype=np.float32)
+    logodds[:, 30:33] = 2.0  # x = 3.0 .. 3.3 m, cell means at their centres 3.05, 3.15, 3.25
+    maps = maps_from_dense(logodds)
+    angles = np.radians(np.linspace(-20.0, 20.0, 9))
+    x_true, y = 1.0, 2.25
+    ranges = (3.15 - x_true) / np.cos(angles)  # every end point on the middle layer
+    xs = np.round(np.arange(0.7, 1.31, 0.01), 10)
+    poses = np.column_stack([xs, np.full_like(xs, y), np.zeros_like(xs)])
+    best = {}
+    for front in (True, False):
+        mp = model_params(3, sigma=0.3, front=front)  # recorded data's sigma: three cells
+        _, sp, _ = sc.score_poses(maps.pool, maps.table, np.zeros(len(xs), dtype=np.int64), poses, ranges,
+                                  np.cos(angles), np.sin(angles), np.arange(len(angles), dtype=np.int64), mp, True)
+        best[front] = xs[sp >= sp.max() - 1e-9].mean()  # the centre of the best poses (a thick wall: a plateau)
+    assert best[False] == pytest.approx(x_true, abs=0.015)
+    assert best[True] == pytest.approx(x_true - RES, abs=0.015)
 
 
 def test_the_matcher_seeks_the_likelihood_mode_or_with_a_prior_the_proposal_mode():
