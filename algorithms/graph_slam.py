@@ -45,7 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .base import Estimator, MapEstimate, bend_between_updates
-from .grid_fastslam import (FRONT_MAX_SIGMA_CELLS, NOISY_MATCH_PRIOR, REAL_ANGULAR_UPDATE, REAL_FREE_PROB, REAL_LINEAR_UPDATE,
+from .grid_fastslam import (NOISY_MATCH_PRIOR, REAL_ANGULAR_UPDATE, REAL_FREE_PROB, REAL_LINEAR_UPDATE,
                             REAL_MATCH_WINDOW, REAL_SIGMA, REAL_USABLE_RANGE, SIM_FREE_PROB, _logodds)
 from .registry import ESTIMATORS
 from .types import BeamGeometry, Frame, Setup, se2_between, se2_compose, wrap_angle
@@ -125,7 +125,7 @@ class GraphSLAM(Estimator):
         angular_update: float = -1.0  # rad of turn between nodes; -1: 0.25 on recorded data, 0 in simulation
         submap_nodes: int = -1  # nodes per submap (a new one starts every half of it); -1: 20 on recorded data (docs/graph-slam.md: Intel 0.048 m, ACES 0.047 m; with 10: ACES 0.42 m), 40 in simulation
         max_beams: int = 90  # beams scored by the matcher and the loop search (the maps use all)
-        front_check: int = -1  # as the filter's: match a beam only to cells seen from the free side; -1: when the range sigma is under a cell and the likelihood's sigma is a cell (off on recorded data)
+        front_check: int = -1  # as the filter's: match a beam only to cells seen from the free side; -1: when the range sigma is under a cell (Intel 0.0344 m with 0, docs/real-data.md#the-free-side-test)
         sigma: float = 0.0  # likelihood std (m); 0: max(range sigma, cell), and on recorded data at least 0.15 m
         usable_range: float = -1.0  # -1: 15 m on recorded data, else the sensor's
         free_prob: float = -1.0  # inverse sensor model; -1: as the filter (0.44 recorded, 0.35 simulated)
@@ -227,8 +227,8 @@ class GraphSLAM(Estimator):
         mp[sc.MODEL] = sc.MODEL_FIELD
         mp[sc.GAIN] = 1.0
         mp[sc.SUBCELL] = 1.0
-        front = c.front_check if c.front_check >= 0 else int(precise and sigma <= FRONT_MAX_SIGMA_CELLS * res * (1 + 1e-9))
-        mp[sc.FRONT] = 1.0 if front else 0.0  # the filter's rule (grid_fastslam.FRONT_MAX_SIGMA_CELLS)
+        front = c.front_check if c.front_check >= 0 else int(precise)
+        mp[sc.FRONT] = 1.0 if front else 0.0
         self.mp = mp
         match_window = c.match_window if c.match_window >= 0 else (REAL_MATCH_WINDOW if rec else 0)
         L = max(1, c.match_levels)

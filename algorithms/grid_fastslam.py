@@ -78,12 +78,6 @@ LOOP_BEHIND_FOV = 270.0
 # a precise sensor (range sigma under a cell): the particle keeps its matched pose and each
 # update's importance weight is tempered, since its beams' errors are far from independent
 PRECISE_WEIGHT_GAIN = 0.3
-# the free-side test (front_check) by default only where the likelihood's sigma is at most this
-# many cells: a map whose walls are one cell thick. On recorded data (sigma 0.15 m, 3 cells) it
-# made the matched motion short (median along-track error of the local relations, Intel -2.4 %,
-# ACES -2.2 % per metre; without it -1.5 % and +0.3 %). Without it Intel read 0.0282 m against 0.0315 m (seeds 0-5, every seed better), ACES
-# a median of 0.0444 m against 0.0433 m (seeds 0-11; one seed closed a false loop): docs/real-data.md
-FRONT_MAX_SIGMA_CELLS = 1.0
 # a noisy sensor (range sigma of a cell or more): the matcher seeks the mode of likelihood x motion
 # prior, its log-likelihood halved: an end point's distance to the map is the difference of two
 # measurements of that noise (the scan's and the ones that built the map), so its variance is 2 sigma^2
@@ -122,7 +116,7 @@ class GridFastSLAM(Estimator):
         sigma: float = 0.0  # likelihood std (m); 0: max(range sigma, map resolution), and on recorded data at least 0.15 m
         window: int = 0  # likelihood-field search window (cells); 0: from sigma
         subcell: bool = True  # a cell sits at the mean of the end points that hit it, not at its centre
-        front_check: int = -1  # match a beam only to cells seen from the free side (1 / 0); -1: when the range sigma is under a cell and the likelihood's sigma is a cell (not on recorded data: 0.15 m)
+        front_check: int = -1  # match a beam only to cells seen from the free side (1 / 0); -1: when the range sigma is under a cell (GMapping's free-cell test; on recorded data 0 reads Intel better and ACES worse: docs/real-data.md#the-free-side-test)
         z_hit: float = 0.95
         z_rand: float = 0.05
         z_short: float = 0.05
@@ -252,15 +246,9 @@ class GridFastSLAM(Estimator):
         mp[sc.GAIN] = c.gain
         mp[sc.SUBCELL] = 1.0 if c.subcell else 0.0
         # the free-side test needs end points that land in the surface's own cell: a noisy sensor
-        # (sigma of a cell or more) spreads them through thick walls, where it would reject most.
-        # So does a map whose walls are thicker than a cell: on recorded data the likelihood's sigma
-        # (0.15 m, three cells) is the map's own registration error, and there the test rejects the
-        # cells behind a wall's first layer, so a pose whose end points fall short of the wall scores
-        # better than one whose end points reach into it (a forward-looking scanner's motion comes
-        # out short). It is on only when the likelihood's sigma is a cell (FRONT_MAX_SIGMA_CELLS)
+        # (sigma of a cell or more) spreads them through thick walls, where it would reject most
         precise = lid.range_sigma < res
-        front = (c.front_check if c.front_check >= 0
-                 else int(precise and sigma <= FRONT_MAX_SIGMA_CELLS * res * (1 + 1e-9)))
+        front = c.front_check if c.front_check >= 0 else int(precise)
         mp[sc.FRONT] = 1.0 if front else 0.0
         # with a precise sensor the likelihood is sharper than the proposal samples' spacing, so
         # the Gaussian fitted to them measures the spacing: keep the matched pose (GMapping), and

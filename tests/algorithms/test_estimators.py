@@ -476,11 +476,9 @@ def test_the_likelihood_and_the_wall_test_follow_the_data_kind():
 
 
 @pytest.mark.parametrize("name", ["fastslam", "graph-slam"])
-def test_the_front_check_is_on_only_where_the_likelihood_is_a_cell_wide(name):
-    """The free-side test is on by default for a precise sensor whose likelihood is a cell wide
-    (a simulated lidar-2d), off for a noisy one (the paper's sensor: 0.3 m) and on recorded data
-    (the likelihood's 0.15 m is the map's registration error: its walls are thicker than a cell);
-    front_check overrides it."""
+def test_the_front_check_follows_the_sensor_and_can_be_turned_off(name):
+    """The free-side test is on by default for a sensor precise to under a cell (a simulated lidar-2d,
+    a recorded SICK), off for a noisy one (the paper's sensor: 0.3 m); front_check overrides it."""
     import dataclasses
 
     from algorithms.kernels import scoring as sc
@@ -489,8 +487,8 @@ def test_the_front_check_is_on_only_where_the_likelihood_is_a_cell_wide(name):
     reference = dataset_for("scene_1", seed=0, sensor="reference").setup()
     real = dataclasses.replace(lidar, recorded=True)
     extra = {"particles": 2} if name == "fastslam" else {}
-    for setup, params, on in ((lidar, {}, 1.0), (reference, {}, 0.0), (real, {}, 0.0), (real, {"front_check": 1}, 1.0),
-                              (lidar, {"front_check": 0}, 0.0)):
+    for setup, params, on in ((lidar, {}, 1.0), (reference, {}, 0.0), (real, {}, 1.0), (real, {"front_check": 0}, 0.0),
+                              (reference, {"front_check": 1}, 1.0)):
         est = ESTIMATORS.create(name, **extra, **params)
         est.reset(setup, np.random.default_rng(0))
         assert est.mp[sc.FRONT] == on, (setup.recorded, setup.lidar.range_sigma, params)
