@@ -71,8 +71,13 @@ _motion = _Lazy("algorithms.kernels.motion")
 _tilemaps = _Lazy("algorithms.tilemaps")
 
 REAL_ODOM_WEIGHT = 0.1  # without submap factors: Intel 0.048 m, ACES 0.047 m (docs/graph-slam.md)
-REAL_SUBMAP_FACTORS = False
-REAL_ODOM_WEIGHT_SUBMAP = 1.0  # with them the odometry is its own factor: the motion model's information as it is
+# recorded data: a node's match is a factor from the first node of its submap (Cartographer's
+# node-to-submap constraint) and the odometry its own factor, at the motion model's information as
+# it is (weight 1). Over weights 0.7 to 1.4 Intel read 0.0318-0.0419 m and ACES 0.0389-0.0440 m, every
+# one better on both logs than one factor per node (0.0428 / 0.0462 on the same machine); 0.5 broke
+# ACES (0.267 m) and 2 read 0.0451 / 0.0496 (docs/graph-slam.md#node-to-submap-factors)
+REAL_SUBMAP_FACTORS = True
+REAL_ODOM_WEIGHT_SUBMAP = 1.0
 SIM_ODOM_WEIGHT = 10.0  # scene_2 lidar-2d ATE 0.29 m against 2.28 m with 0.1; scene_1 reference 0.40 against 0.47
 # the loop factors' Cauchy parameter (whitened units). Recorded data: 1. A real scan's beam errors are
 # correlated (the same wall, the same calibration), so a loop's Hessian overstates its certainty and
@@ -139,7 +144,7 @@ class GraphSLAM(Estimator):
         match_min_fraction: float = 0.3  # a match explaining fewer beams is not a factor (odometry only)
         match_info: float = 1.0  # factor on the match's Hessian (beams' errors are correlated: < 1 tempers it)
         odom_weight: float = -1.0  # the odometry's information (its own factor with submap_factors, else added to the match factor), as a multiple of the motion model's; -1: recorded data 1 with submap factors, 0.1 without; 10 in simulation (scene_2 lidar-2d ATE 2.28 -> 0.29 m)
-        submap_factors: int = -1  # 1: the match is a factor from the first node of the submap it was matched in (Cartographer's node-to-submap constraint) and the odometry its own factor from the previous node; 0: one factor from the previous node (the match's information plus odom_weight of the odometry's); -1: by data kind (REAL_SUBMAP_FACTORS, off in simulation)
+        submap_factors: int = -1  # 1: the match is a factor from the first node of the submap it was matched in (Cartographer's node-to-submap constraint) and the odometry its own factor from the previous node; 0: one factor from the previous node (the match's information plus odom_weight of the odometry's); -1: by data kind (REAL_SUBMAP_FACTORS: on for recorded data, off in simulation)
         min_std_xy: float = 0.005  # m: floor of a match factor's standard deviation
         min_std_theta: float = 0.002  # rad
         loop: bool = True
