@@ -71,15 +71,17 @@ _motion = _Lazy("algorithms.kernels.motion")
 _tilemaps = _Lazy("algorithms.tilemaps")
 
 REAL_ODOM_WEIGHT = 0.1  # without submap factors: Intel 0.048 m, ACES 0.047 m (docs/graph-slam.md)
-# a sensor precise to under a cell (a recorded SICK, a simulated lidar-2d): a node's match is a factor
-# from the first node of its submap (Cartographer's node-to-submap constraint) and the odometry its
-# own factor, at the motion model's information as it is (weight 1). Recorded: over weights 0.7 to
-# 1.4 Intel read 0.0318-0.0419 m and ACES 0.0389-0.0440 m, every one better on both logs than one
-# factor per node (0.0428 / 0.0462 on the same machine); 0.5 broke ACES (0.267 m), 2 read 0.0451 /
-# 0.0496. Simulated, the noise suite's lidar-2d runs: ATE better in 55 of 70 (scene_2 mean 1.06 ->
-# 0.33 m). The paper's noisy 20-beam sensor keeps one factor per node (seed 0: scene_1 0.40 -> 0.72 m,
-# scene_2 3.99 -> 6.10 m with them). docs/graph-slam.md#node-to-submap-factors
-SUBMAP_FACTORS_PRECISE = True
+# recorded data: a node's match is a factor from the first node of its submap (Cartographer's
+# node-to-submap constraint) and the odometry its own factor, at the motion model's information as it
+# is (weight 1). Over weights 0.7 to 1.4 Intel read 0.0318-0.0419 m and ACES 0.0389-0.0440 m, every
+# one better on both logs than one factor per node (0.0428 / 0.0462 on the same machine); 0.5 broke
+# ACES (0.267 m), 2 read 0.0451 / 0.0496. docs/graph-slam.md#node-to-submap-factors
+REAL_SUBMAP_FACTORS = True
+# simulation: still off. On the noise suite's lidar-2d runs they gave the lower ATE in 55 of 70
+# (scene_2 mean 1.06 -> 0.33 m), but a default there needs reports/noise rerun with it (over an hour on
+# the 2-core machine of 2026-12-22), not done yet; the paper's noisy 20-beam sensor was worse with
+# them (seed 0: scene_1 0.40 -> 0.72 m, scene_2 3.99 -> 6.10 m)
+SIM_SUBMAP_FACTORS = False
 ODOM_WEIGHT_SUBMAP = 1.0
 SIM_ODOM_WEIGHT = 10.0  # scene_2 lidar-2d ATE 0.29 m against 2.28 m with 0.1; scene_1 reference 0.40 against 0.47
 # the loop factors' Cauchy parameter (whitened units). Recorded data: 1. A real scan's beam errors are
@@ -147,7 +149,7 @@ class GraphSLAM(Estimator):
         match_min_fraction: float = 0.3  # a match explaining fewer beams is not a factor (odometry only)
         match_info: float = 1.0  # factor on the match's Hessian (beams' errors are correlated: < 1 tempers it)
         odom_weight: float = -1.0  # the odometry's information (its own factor with submap_factors, else added to the match factor), as a multiple of the motion model's; -1: 1 with submap factors; without them 0.1 on recorded data, 10 in simulation (scene_2 lidar-2d ATE 2.28 -> 0.29 m)
-        submap_factors: int = -1  # 1: the match is a factor from the first node of the submap it was matched in (Cartographer's node-to-submap constraint) and the odometry its own factor from the previous node; 0: one factor from the previous node (the match's information plus odom_weight of the odometry's); -1: on for a sensor precise to under a cell (SUBMAP_FACTORS_PRECISE), off for a noisy one
+        submap_factors: int = -1  # 1: the match is a factor from the first node of the submap it was matched in (Cartographer's node-to-submap constraint) and the odometry its own factor from the previous node; 0: one factor from the previous node (the match's information plus odom_weight of the odometry's); -1: by data kind (REAL_SUBMAP_FACTORS on recorded data; off in simulation, SIM_SUBMAP_FACTORS)
         min_std_xy: float = 0.005  # m: floor of a match factor's standard deviation
         min_std_theta: float = 0.002  # rad
         loop: bool = True
@@ -207,11 +209,10 @@ class GraphSLAM(Estimator):
         self.submap_nodes = c.submap_nodes if c.submap_nodes > 0 else (20 if rec else 40)
         # a simulation's motion model is its true odometry noise, and a matched pose slides along a
         # corridor that the Hessian sees as only weakly constrained: there the odometry weighs more
-        # node-to-submap factors for a sensor precise to under a cell (SUBMAP_FACTORS_PRECISE), the
-        # odometry then its own factor at the motion model's information (ODOM_WEIGHT_SUBMAP)
-        precise_sensor = lid.range_sigma < res
+        # node-to-submap factors on recorded data (REAL_SUBMAP_FACTORS), the odometry then its own
+        # factor at the motion model's information (ODOM_WEIGHT_SUBMAP)
         self.submap_factors = (bool(c.submap_factors) if c.submap_factors >= 0
-                               else (SUBMAP_FACTORS_PRECISE and precise_sensor))
+                               else (REAL_SUBMAP_FACTORS if rec else SIM_SUBMAP_FACTORS))
         if self.submap_factors:
             default_w = ODOM_WEIGHT_SUBMAP
         else:
