@@ -184,3 +184,22 @@ def test_submap_factors_tie_each_match_to_the_first_node_of_its_submap():
     assert all(b - a == 1 for a, b, k in plain.edges if k in ("match", "odom"))
     # the paper's 20-beam sensor is a poor front end either way (0.53 m against 0.57 m here)
     assert np.isfinite(path).all() and _ate(path, ds.gt) <= 1.2 * _ate(plain_path, ds.gt)
+
+
+def test_submap_factors_are_on_for_recorded_data_with_the_odometry_at_its_own_information():
+    """The defaults by data kind: recorded data gets node-to-submap factors and the odometry as its
+    own factor at the motion model's information (weight 1); simulation one factor per node with
+    ten times the odometry's; either is overridable, and submap_factors=1 brings weight 1 with it."""
+    import dataclasses
+
+    from algorithms import ESTIMATORS
+
+    sim = dataset_for("scene_1", seed=0, sensor="lidar-2d").setup()
+    real = dataclasses.replace(sim, recorded=True)
+    for setup, params, factors, weight in ((real, {}, True, 1.0), (sim, {}, False, 10.0),
+                                           (real, {"submap_factors": 0}, False, 0.1),
+                                           (sim, {"submap_factors": 1}, True, 1.0),
+                                           (real, {"odom_weight": 2.0}, True, 2.0)):
+        est = ESTIMATORS.create("graph-slam", **params)
+        est.reset(setup, np.random.default_rng(0))
+        assert (est.submap_factors, est.odom_weight) == (factors, weight), (setup.recorded, params)

@@ -212,9 +212,10 @@ def test_on_a_wall_thicker_than_a_cell_the_front_check_places_a_forward_scan_sho
     """A map whose wall is three cells deep (its end points spread in depth, as a real map's walls
     are by the registration errors of the scans that built them), seen by a forward-looking fan of
     beams whose end points fall on the wall's middle layer. Without the front check the best poses
-    put the end points on any of the three layers, centred on the true pose; with it only the wall's first layer counts (the others have an occupied
-    cell before them), so the best pose is a cell short of the truth: the bias that made the
-    matched motion short on recorded data, and why the check is off there."""
+    put the end points on any of the three layers, centred on the true pose; with it only the
+    wall's first layer counts (the others have an occupied cell before them), so the best pose is a
+    cell short of the truth: the bias that makes the matched motion short on recorded data
+    (docs/real-data.md#the-free-side-test)."""
     logodds = np.full(SHAPE, -1.0, dtype=np.float32)
     logodds[:, 30:33] = 2.0  # x = 3.0 .. 3.3 m, cell means at their centres 3.05, 3.15, 3.25
     maps = maps_from_dense(logodds)
