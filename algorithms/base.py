@@ -68,6 +68,11 @@ class Estimator:
     def step(self, frame: Frame) -> np.ndarray:
         raise NotImplementedError
 
+    def finish(self) -> None:
+        """The data have ended: work an estimator does once, after its last ``step`` and before
+        ``trajectory``, ``map`` and ``pose_graph`` are read (a pose graph's final optimisation). The
+        harness calls it and counts its time in the run's CPU and mapping time. Default: nothing."""
+
     def map(self) -> MapEstimate | None:
         return None
 

@@ -26,6 +26,13 @@ Back end. gtsam's iSAM2, updated at every node (extra ``loop_updates`` relineari
 an accepted loop), or Levenberg-Marquardt over the whole graph at each accepted loop. Its time is
 reported apart (``t_backend``) as are the iterations (``backend_iterations``).
 
+Final pass (``finish``, on for a precise sensor). At the end of the data every node's scan is
+matched again, from its optimised pose, in the ``final_submaps`` nearest submaps that do not hold
+it; each match that stays within the gates and explains ``loop_accept`` of the beams becomes a
+constraint from that submap's first node under the loop factors' robust kernel, and
+Levenberg-Marquardt optimises the whole graph once more (Cartographer's final optimisation over
+the node-to-submap constraints it searches in the background). Its time is counted in the run's.
+
 Submap frames. A submap's grid is drawn in the frame its first node had when it was started; once
 the graph moves that node, the submap moves with it: a pose p is looked up in submap s at
 ``build(s) (+) est(anchor)^-1 (+) p``.
@@ -71,17 +78,16 @@ _motion = _Lazy("algorithms.kernels.motion")
 _tilemaps = _Lazy("algorithms.tilemaps")
 
 REAL_ODOM_WEIGHT = 0.1  # without submap factors: Intel 0.048 m, ACES 0.047 m (docs/graph-slam.md)
-# recorded data: a node's match is a factor from the first node of its submap (Cartographer's
-# node-to-submap constraint) and the odometry its own factor, at the motion model's information as it
-# is (weight 1). Over weights 0.7 to 1.4 Intel read 0.0318-0.0419 m and ACES 0.0389-0.0440 m, every
-# one better on both logs than one factor per node (0.0428 / 0.0462 on the same machine); 0.5 broke
-# ACES (0.267 m), 2 read 0.0451 / 0.0496. docs/graph-slam.md#node-to-submap-factors
-REAL_SUBMAP_FACTORS = True
-# simulation: still off. On the noise suite's lidar-2d runs they gave the lower ATE in 55 of 70
-# (scene_2 mean 1.06 -> 0.33 m), but a default there needs reports/noise rerun with it (over an hour on
-# the 2-core machine of 2026-12-22), not done yet; the paper's noisy 20-beam sensor was worse with
-# them (seed 0: scene_1 0.40 -> 0.72 m, scene_2 3.99 -> 6.10 m)
-SIM_SUBMAP_FACTORS = False
+# a precise sensor (range sigma under a cell: every recorded log, the 360-beam lidar-2d): a node's match
+# is a factor from the first node of its submap (Cartographer's node-to-submap constraint) and the
+# odometry its own factor, at the motion model's information as it is (weight 1). Recorded: over
+# weights 0.7 to 1.4 Intel read 0.0318-0.0419 m and ACES 0.0389-0.0440 m, every one better on both
+# logs than one factor per node (0.0428 / 0.0462 on the same machine); 0.5 broke ACES (0.267 m), 2
+# read 0.0451 / 0.0496. Simulated lidar-2d (the noise suite's 70 runs, with the final pass): lower ATE
+# than one factor per node in 52 of 70, scene_2 mean 0.85 -> 0.28 m. The paper's noisy 20-beam sensor
+# keeps one factor per node (seed 0: scene_1 0.40 -> 0.72 m, scene_2 3.99 -> 6.10 m with them).
+# docs/graph-slam.md#node-to-submap-factors
+PRECISE_SUBMAP_FACTORS = True
 ODOM_WEIGHT_SUBMAP = 1.0
 SIM_ODOM_WEIGHT = 10.0  # scene_2 lidar-2d ATE 0.29 m against 2.28 m with 0.1; scene_1 reference 0.40 against 0.47
 # the loop factors' Cauchy parameter (whitened units). Recorded data: 1. A real scan's beam errors are
@@ -97,6 +103,12 @@ REAL_ROBUST_K = 1.0
 # gtsam 4.3.0 (docs/graph-slam.md). Simulation: off (every accepted match enters, as before)
 REAL_LOOP_CONFIRM = 3
 SIM_ROBUST_K = 3.0
+# a precise sensor: at the end of the data (``finish``) every node is matched again in the nearest
+# submaps it is not part of, from its optimised pose, and the graph optimised once more with those
+# constraints (Cartographer's final optimisation over node-to-submap constraints): Intel 0.0321 ->
+# 0.0269 m, ACES 0.0435 -> 0.0399 m; the noise suite's lidar-2d runs better in 62 of 70. The paper's
+# 20-beam sensor: no better (32 of 70, p = 0.11), so off (docs/graph-slam.md#the-final-pass)
+PRECISE_FINAL_PASS = True
 _FAR_STAMP = 1e30  # "every cell of the submap counts" for the loop-search kernels' age test
 
 
@@ -149,7 +161,7 @@ class GraphSLAM(Estimator):
         match_min_fraction: float = 0.3  # a match explaining fewer beams is not a factor (odometry only)
         match_info: float = 1.0  # factor on the match's Hessian (beams' errors are correlated: < 1 tempers it)
         odom_weight: float = -1.0  # the odometry's information (its own factor with submap_factors, else added to the match factor), as a multiple of the motion model's; -1: 1 with submap factors; without them 0.1 on recorded data, 10 in simulation (scene_2 lidar-2d ATE 2.28 -> 0.29 m)
-        submap_factors: int = -1  # 1: the match is a factor from the first node of the submap it was matched in (Cartographer's node-to-submap constraint) and the odometry its own factor from the previous node; 0: one factor from the previous node (the match's information plus odom_weight of the odometry's); -1: by data kind (REAL_SUBMAP_FACTORS on recorded data; off in simulation, SIM_SUBMAP_FACTORS)
+        submap_factors: int = -1  # 1: the match is a factor from the first node of the submap it was matched in (Cartographer's node-to-submap constraint) and the odometry its own factor from the previous node; 0: one factor from the previous node (the match's information plus odom_weight of the odometry's); -1: on for a precise sensor (range sigma under a cell: every recorded log, lidar-2d), off for a noisy one (PRECISE_SUBMAP_FACTORS)
         min_std_xy: float = 0.005  # m: floor of a match factor's standard deviation
         min_std_theta: float = 0.002  # rad
         loop: bool = True
@@ -171,6 +183,12 @@ class GraphSLAM(Estimator):
         robust_k: float = -1.0  # the kernel's parameter (whitened units); -1: 1 on recorded data, 3 in simulation (REAL_ROBUST_K)
         backend: str = "isam2"  # isam2 (incremental) or lm (Levenberg-Marquardt at each accepted loop)
         loop_updates: int = 3  # extra iSAM2 updates after an accepted loop
+        final_pass: int = -1  # at the end of the data, match every node again in its nearest other submaps from its optimised pose and optimise once more with those constraints; -1: on for a precise sensor, off for a noisy one (PRECISE_FINAL_PASS)
+        final_submaps: int = 8  # the final pass: submaps a node is matched in at most, the nearest first ...
+        final_reach: float = 1.0  # ... whose nodes come within this many metres of it (beyond the submap's radius from its centre)
+        final_gate_xy: float = 0.3  # m: a final match that moves the node further from its optimised pose is no constraint (the loop search's reach at no travel) ...
+        final_gate_theta: float = 10.0  # deg: ... nor one that turns it further (the loop search's turns)
+        final_iterations: int = 50  # Levenberg-Marquardt iterations of the final optimisation at most
         bend: bool = True
         motion_alphas: tuple = ()
         odom_min_std_xy: float = 0.01
@@ -187,6 +205,10 @@ class GraphSLAM(Estimator):
                 raise ValueError("need 0 < loop_accept <= 1 and 0 <= loop_unique < 1")
             if self.match_info <= 0 or self.loop_candidates < 0 or self.loop_every < 1:
                 raise ValueError("need match_info > 0, loop_candidates >= 0 and loop_every >= 1")
+            if self.final_submaps < 0 or self.final_reach < 0 or self.final_gate_xy <= 0 or self.final_gate_theta <= 0:
+                raise ValueError("need final_submaps >= 0, final_reach >= 0, final_gate_xy > 0 and final_gate_theta > 0")
+            if self.final_iterations < 1:
+                raise ValueError(f"final_iterations must be >= 1, got {self.final_iterations}")
 
     # ------------------------------------------------------------------ setup
     def reset(self, setup: Setup, rng: np.random.Generator) -> None:
@@ -207,12 +229,12 @@ class GraphSLAM(Estimator):
         usable = float(c.usable_range) if c.usable_range >= 0 else (REAL_USABLE_RANGE if rec else 0.0)
         self.usable_range = min(usable, self.max_range) if usable > 0 else self.max_range
         self.submap_nodes = c.submap_nodes if c.submap_nodes > 0 else (20 if rec else 40)
-        # a simulation's motion model is its true odometry noise, and a matched pose slides along a
+        # node-to-submap factors for a precise sensor (PRECISE_SUBMAP_FACTORS), the odometry then its
+        # own factor at the motion model's information (ODOM_WEIGHT_SUBMAP). Without them, a
+        # simulation's motion model is its true odometry noise, and a matched pose slides along a
         # corridor that the Hessian sees as only weakly constrained: there the odometry weighs more
-        # node-to-submap factors on recorded data (REAL_SUBMAP_FACTORS), the odometry then its own
-        # factor at the motion model's information (ODOM_WEIGHT_SUBMAP)
-        self.submap_factors = (bool(c.submap_factors) if c.submap_factors >= 0
-                               else (REAL_SUBMAP_FACTORS if rec else SIM_SUBMAP_FACTORS))
+        precise = lid.range_sigma < res
+        self.submap_factors = bool(c.submap_factors) if c.submap_factors >= 0 else (PRECISE_SUBMAP_FACTORS and precise)
         if self.submap_factors:
             default_w = ODOM_WEIGHT_SUBMAP
         else:
@@ -220,6 +242,7 @@ class GraphSLAM(Estimator):
         self.odom_weight = float(c.odom_weight) if c.odom_weight >= 0 else default_w
         self.robust_k = float(c.robust_k) if c.robust_k > 0 else (REAL_ROBUST_K if rec else SIM_ROBUST_K)
         self.loop_confirm = int(c.loop_confirm) if c.loop_confirm >= 0 else (REAL_LOOP_CONFIRM if rec else 0)
+        self.final_pass = bool(c.final_pass) if c.final_pass >= 0 else (PRECISE_FINAL_PASS and precise)
         def beams(ang):  # what the kernels take of a geometry (a scanner may change it from scan to scan)
             B = len(ang)
             bidx = np.unique(np.linspace(0, B - 1, min(c.max_beams, B)).round().astype(np.int64))
@@ -230,7 +253,6 @@ class GraphSLAM(Estimator):
         self.ca, self.sa, self.bidx, self.coarse_bidx = self.geometry.get(lid.angles)
         sigma = c.sigma if c.sigma > 0 else max(lid.range_sigma, res, REAL_SIGMA if rec else 0.0)
         window = int(min(4, max(1, math.ceil(sigma / res - 1e-9))))
-        precise = lid.range_sigma < res
         mp = np.zeros(sc.N_PARAMS)
         mp[sc.OX], mp[sc.OY] = spec.origin
         mp[sc.RES] = res
@@ -300,6 +322,12 @@ class GraphSLAM(Estimator):
         self.backend_iterations = 0
         self.t_backend = 0.0
         self.t_frontend = 0.0
+        self.final_done = False  # the final pass's solution is the estimate (``finish``)
+        self.final_tried = 0
+        self.final_constraints = 0
+        self.final_iterations = 0
+        self.final_added: list = []
+        self.t_final = 0.0
         self.diagnostics = {}
         self._map_cache = None
 
@@ -609,6 +637,10 @@ class GraphSLAM(Estimator):
         c = self.config
         odom = np.asarray(frame.odom, float)
         self.steps += 1
+        if self.final_done:  # data after finish(): the graph goes on from its online estimate, without the final constraints
+            self.final_done = False
+            self.values, self.est = self._before_final
+            self._map_cache = None
         self.hist_odom.append(odom.copy())
         if self.last_odom is not None:
             d = odom - self.last_odom
@@ -675,7 +707,7 @@ class GraphSLAM(Estimator):
         self.est = np.vstack([self.est, pose[None, :]])
         self.node_frame.append(frame.index if frame.index is not None else self.steps - 1)
         self.node_scan.append(ranges)
-        self.node_beams.append(geo[:2])  # the scan's own cosines and sines, for the rebuilt map
+        self.node_beams.append(geo)  # the scan's own geometry (cosines, sines, scored beams), for the rebuilt map and the final pass
         self.node_odom.append(odom.copy())
         self.node_travel.append(self.travel)
         self.node_front.append(pose.copy())
@@ -753,8 +785,82 @@ class GraphSLAM(Estimator):
         if self.submaps[self.active[0]].nodes >= self.submap_nodes:
             self.submaps[self.active.pop(0)].finished = True
 
+    # ------------------------------------------------------------------ the end of the data
+    def finish(self) -> None:
+        """The final pass (``final_pass``): each node's scan is matched again, with the filter's matcher
+        from the node's optimised pose, in the ``final_submaps`` nearest submaps that do not hold it
+        and come within ``final_reach`` of it, finished or not. A match that stays within the gates
+        (``final_gate_xy``, ``final_gate_theta``) of that pose and explains ``loop_accept`` of the
+        beams by the submap's cells becomes a constraint from the submap's first node, its
+        information from the match's curvature, under the loop factors' robust kernel. Then
+        Levenberg-Marquardt over every factor, from iSAM2's estimate. Once the loops have pulled the
+        graph together, a node's other submaps are within a few centimetres of where it sees them, so
+        a local match, not a search, finds them; the online loop search links a node to two submaps
+        at most, the final pass to all its neighbours. Its time is ``t_final``."""
+        if not self.final_pass or self.final_done or len(self.node_frame) < 2:
+            return
+        gtsam = self.gtsam
+        c = self.config
+        from .kernels import loopsearch as ls
+
+        t0 = time.perf_counter()
+        est = self._all_estimates().copy()
+        self._before_final = self.values, est.copy()
+        mp = self.mp
+        res = mp[sc.RES]
+        rows, cols = int(mp[sc.ROWS]), int(mp[sc.COLS])
+        hit = c.loop_hit / res
+        gate_t = math.radians(c.final_gate_theta)
+        graph = gtsam.NonlinearFactorGraph(self.graph)
+        added = []
+        subs = self.submaps
+        anchor = np.array([s.anchor for s in subs])
+        centre = se2_compose(est[anchor], se2_between(np.array([s.build for s in subs]),
+                                                      np.array([[*s.centre_local, 0.0] for s in subs])))[:, :2]
+        reach = np.array([s.radius for s in subs]) + c.final_reach
+        usable = np.array([s.nodes >= 2 for s in subs])
+        saved = self.ca, self.sa, self.bidx, self.coarse_bidx
+        try:
+            for i in range(len(self.node_frame)):
+                self._ranges = self.node_scan[i]
+                self.ca, self.sa, self.bidx, self.coarse_bidx = self.node_beams[i]
+                d = np.hypot(centre[:, 0] - est[i, 0], centre[:, 1] - est[i, 1])
+                own = (anchor <= i) & (i < anchor + self.submap_nodes)  # the submaps holding node i's scan
+                cand = np.flatnonzero(usable & ~own & (d <= reach))
+                for k in cand[np.argsort(d[cand], kind="stable")][:c.final_submaps]:
+                    s = subs[k]
+                    self.final_tried += 1
+                    start = self._to_sub(s, est[i])
+                    m, _ = self._match_plain(s, start)
+                    if (math.hypot(m[0] - start[0], m[1] - start[1]) > c.final_gate_xy
+                            or abs(math.remainder(m[2] - start[2], 2 * math.pi)) > gate_t):
+                        continue
+                    n, v = ls.old_fraction(self.maps.pool, self._table(s), 0, m[0], m[1], m[2], self._ranges, self.ca,
+                                           self.sa, self.bidx, mp[sc.OX], mp[sc.OY], res, rows, cols, mp[sc.MAXR],
+                                           mp[sc.MINR], hit, _FAR_STAMP)
+                    if v < 10 or n < c.loop_accept * v:
+                        continue
+                    info = self._information(s, m)
+                    rel = se2_between(s.build, m)
+                    A, X = gtsam.symbol("x", s.anchor), gtsam.symbol("x", i)
+                    graph.add(gtsam.BetweenFactorPose2(A, X, gtsam.Pose2(*rel), self.loop_noise(info)))
+                    added.append((s.anchor, i, gtsam.BetweenFactorPose2(A, X, gtsam.Pose2(*rel), self.loop_noise(info, "none"))))
+        finally:
+            self.ca, self.sa, self.bidx, self.coarse_bidx = saved
+        values, it = self.batch_optimise(graph, self.values, c.final_iterations)
+        self.final_added = added  # (anchor, node, the constraint under a Gaussian noise model: the g2o file)
+        self.final_constraints += len(added)
+        self.final_iterations += it
+        self.values = values
+        self.est = _poses(values, len(self.node_frame))
+        self.final_done = True
+        self._map_cache = None
+        self.t_final += time.perf_counter() - t0
+
     # ------------------------------------------------------------------ results
     def _all_estimates(self):
+        if self.final_done:
+            return self.est  # the final pass's solution
         if self.isam is not None and len(self.node_frame):
             self.values = self.isam.calculateEstimate()
             self.est = _poses(self.values, len(self.node_frame))
@@ -777,20 +883,25 @@ class GraphSLAM(Estimator):
             est = self._all_estimates()
             m = _tilemaps.TiledMaps(self.spec, 1, _logodds(self.free_prob), _logodds(self.config.occupy_prob))
             for k in range(len(self.node_frame)):
-                m.integrate(est[k:k + 1], self.node_scan[k], *self.node_beams[k], self.max_range, self.usable_range,
+                m.integrate(est[k:k + 1], self.node_scan[k], *self.node_beams[k][:2], self.max_range, self.usable_range,
                             self.min_range)
             self._map_cache = m.probability(0)
         return MapEstimate(prob=self._map_cache, spec=self.spec)
 
     def pose_graph(self) -> dict:
-        """The graph for the harness's artefacts: ``g2o`` (gtsam.writeG2o's text of the factors and the
-        optimised nodes), ``loops`` (K, 4) the accepted loop closures as segments x0, y0, x1, y1 from
+        """The graph for the harness's artefacts: ``g2o`` (gtsam.writeG2o's text of the factors, the final
+        pass's constraints among them, and the optimised nodes), ``loops`` (K, 4) the accepted loop closures as segments x0, y0, x1, y1 from
         the submap's first node to the node, and ``nodes`` (N, 3)."""
         est = self._all_estimates()
         fd, path = tempfile.mkstemp(suffix=".g2o")
         os.close(fd)
         try:
-            self.gtsam.writeG2o(self.export, self.values, path)
+            export = self.export
+            if self.final_done and self.final_added:
+                export = self.gtsam.NonlinearFactorGraph(self.export)
+                for _, _, f in self.final_added:
+                    export.add(f)
+            self.gtsam.writeG2o(export, self.values, path)
             with open(path) as fh:
                 text = fh.read()
         finally:
@@ -803,7 +914,9 @@ class GraphSLAM(Estimator):
                 "loops_tried": self.loops_tried, "loops_accepted": self.loops_accepted,
                 "loops_unconfirmed": self.loops_unconfirmed,
                 "backend_iterations": self.backend_iterations, "backend_s": self.t_backend,
-                "frontend_s": self.t_frontend}
+                "frontend_s": self.t_frontend, "final_tried": self.final_tried,
+                "final_constraints": self.final_constraints, "final_iterations": self.final_iterations,
+                "final_s": self.t_final}
 
 
 def _poses(values, n) -> np.ndarray:

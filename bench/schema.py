@@ -86,6 +86,7 @@ COLUMNS: list[Column] = [
     # cost
     _C("reset_s", "reset time", "s", "lower", "cost"), _C("mapping_s", "mapping time (wall)", "s", "lower", "cost"),
     _C("cpu_s", "mapping time (CPU)", "s", "lower", "cost"),
+    _C("finish_s", "end-of-data work (wall; in the mapping time)", "s", "lower", "cost", short="finish"),
     _C("processed_scans", "processed scans", "", "", "cost", int),
     _C("cpu_ms_per_scan", "CPU per processed scan", "ms", "lower", "cost"),
     _C("step_median_ms", "step median", "ms", "lower", "cost"), _C("step_max_ms", "step max", "ms", "lower", "cost"),

@@ -43,4 +43,6 @@ def run_estimator(name, ds, seed=0, **params):
 
     est = ESTIMATORS.create(name, **params)
     est.reset(ds.setup(), np.random.default_rng(seed))
-    return est, np.array([est.step(f) for f in ds.frames()])
+    poses = np.array([est.step(f) for f in ds.frames()])
+    est.finish()
+    return est, poses

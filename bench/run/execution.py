@@ -79,6 +79,7 @@ def warm_up(specs=None, announce: bool = False):
                 est.reset(ds.setup(), np.random.default_rng(0))
                 for f in ds.frames():
                     est.step(f)
+                est.finish()
                 est.map()
             except Exception as e:  # noqa: BLE001 - a warm-up never stops a benchmark
                 warn(label, e)
@@ -219,14 +220,18 @@ def _execute(spec, rec, payload, t_start, dataset, memory):
             raise RunTimeout(f"time limit of {limit:g} s reached at frame {k + 1}/{T}")
     if not np.isfinite(online).all():
         raise FloatingPointError("estimator returned non-finite poses")
+    t1, c1 = time.perf_counter(), time.process_time()
+    est.finish()  # work done once at the end of the data (a pose graph's final pass): counted as mapping
+    finish_cpu = time.process_time() - c1
+    rec["finish_s"] = float(time.perf_counter() - t1)
     final = est.trajectory()
     final = online if final is None else np.asarray(final, float)
-    rec["mapping_s"] = float(step_t.sum())
-    rec["cpu_s"] = float(cpu_t.sum())
+    rec["mapping_s"] = float(step_t.sum()) + rec["finish_s"]
+    rec["cpu_s"] = float(cpu_t.sum()) + finish_cpu
     # a filter that gates its updates says which frames it processed ("updated"); others process every one
     processed = sum(1 for d in diag_rows if d.get("updated", True))
     rec["processed_scans"] = int(processed)
-    rec["cpu_ms_per_scan"] = float(cpu_t.sum() / max(processed, 1) * 1e3)
+    rec["cpu_ms_per_scan"] = float(rec["cpu_s"] / max(processed, 1) * 1e3)
     rec["step_median_ms"] = float(np.median(step_t) * 1e3)
     rec["step_max_ms"] = float(np.max(step_t) * 1e3)
     payload["t"] = ds.t

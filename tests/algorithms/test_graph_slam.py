@@ -186,20 +186,69 @@ def test_submap_factors_tie_each_match_to_the_first_node_of_its_submap():
     assert np.isfinite(path).all() and _ate(path, ds.gt) <= 1.2 * _ate(plain_path, ds.gt)
 
 
-def test_submap_factors_are_on_for_recorded_data_with_the_odometry_at_its_own_information():
-    """The defaults by data kind: recorded data gets node-to-submap factors and the odometry as its
-    own factor at the motion model's information (weight 1); simulation one factor per node with
-    ten times the odometry's; either is overridable, and submap_factors=1 brings weight 1 with it."""
+def test_a_precise_sensor_gets_submap_factors_and_the_final_pass_a_noisy_one_neither():
+    """The defaults follow the sensor: a precise one (range sigma under a cell: every recorded log, the
+    360-beam lidar-2d) gets node-to-submap factors with the odometry as its own factor at the motion
+    model's information (weight 1), and the final pass; the paper's noisy 20-beam sensor one factor
+    per node with ten times the odometry's, and no final pass. Either is overridable, and
+    submap_factors=1 brings weight 1 with it; without the factors recorded data weighs the odometry 0.1."""
     import dataclasses
 
     from algorithms import ESTIMATORS
 
-    sim = dataset_for("scene_1", seed=0, sensor="lidar-2d").setup()
-    real = dataclasses.replace(sim, recorded=True)
-    for setup, params, factors, weight in ((real, {}, True, 1.0), (sim, {}, False, 10.0),
-                                           (real, {"submap_factors": 0}, False, 0.1),
-                                           (sim, {"submap_factors": 1}, True, 1.0),
-                                           (real, {"odom_weight": 2.0}, True, 2.0)):
+    lidar = dataset_for("scene_1", seed=0, sensor="lidar-2d").setup()
+    noisy = dataset_for("scene_1", seed=0, sensor="reference").setup()
+    real = dataclasses.replace(lidar, recorded=True)
+    assert lidar.lidar.range_sigma < lidar.map_spec.resolution < noisy.lidar.range_sigma
+    for setup, params, factors, weight, final in ((real, {}, True, 1.0, True), (lidar, {}, True, 1.0, True),
+                                                  (noisy, {}, False, 10.0, False),
+                                                  (real, {"submap_factors": 0}, False, 0.1, True),
+                                                  (noisy, {"submap_factors": 1}, True, 1.0, False),
+                                                  (lidar, {"final_pass": 0}, True, 1.0, False),
+                                                  (real, {"odom_weight": 2.0}, True, 2.0, True)):
         est = ESTIMATORS.create("graph-slam", **params)
         est.reset(setup, np.random.default_rng(0))
-        assert (est.submap_factors, est.odom_weight) == (factors, weight), (setup.recorded, params)
+        got = (est.submap_factors, est.odom_weight, est.final_pass)
+        assert got == (factors, weight, final), (setup.recorded, setup.lidar.range_sigma, params)
+
+
+def test_the_final_pass_ties_each_node_to_its_other_submaps_and_closes_what_the_online_graph_missed():
+    """``finish()`` with the final pass (a precise sensor's default): every node matched again, from its
+    optimised pose, in the nearest submaps that do not hold its scan; the matches that stay within the
+    gates become constraints from those submaps' first nodes. With the online loop search off,
+    scene_1's loop (the 360-beam LiDAR, seed 0) is left open by about 0.1 m, within the gates, and
+    the final pass closes it: ATE 0.108 -> 0.066 m, end error 0.099 -> 0.055 m when measured. It
+    runs once, its constraints are in the g2o file, and a step after it goes back to the online graph."""
+    ds = dataset_for("scene_1", seed=0, sensor="lidar-2d")
+    est = ESTIMATORS.create("graph-slam", loop=False)
+    est.reset(ds.setup(), np.random.default_rng(0))
+    online = np.array([est.step(f) for f in ds.frames()])
+    assert est.final_pass and est.summary()["loops_accepted"] == 0
+    before = est.trajectory().copy()
+    edges_before = est.pose_graph()["g2o"].count("EDGE_SE2")
+    est.finish()
+    after = est.trajectory()
+    s = est.summary()
+    assert s["final_tried"] >= s["final_constraints"] > s["nodes"]
+    n = est.submap_nodes
+    assert all(not (a <= i < a + n) for a, i, _ in est.final_added)  # never the node's own submaps
+    assert {a for a, _, _ in est.final_added} <= {sm.anchor for sm in est.submaps}
+
+    def end(p):
+        return float(np.hypot(*(p[-1, :2] - ds.gt[-1, :2])))
+
+    assert _ate(after, ds.gt) < 0.75 * _ate(before, ds.gt) and end(after) < 0.75 * end(before)
+    assert np.abs(after - before)[:, :2].max() < 0.5  # a refinement, not another solution
+    g = est.pose_graph()
+    assert g["g2o"].count("EDGE_SE2") == edges_before + s["final_constraints"]
+    np.testing.assert_allclose(g["nodes"][:, :2], after[est.node_frame, :2], atol=1e-9)
+    est.finish()  # once only
+    assert est.summary()["final_constraints"] == s["final_constraints"]
+    est.step(next(iter(ds.truncated(1).frames())))  # more data: the online graph again
+    assert not est.final_done and est.trajectory().shape == (len(online) + 1, 3)
+    off = ESTIMATORS.create("graph-slam", loop=False, final_pass=0)
+    off.reset(ds.setup(), np.random.default_rng(0))
+    for f in ds.truncated(30).frames():
+        off.step(f)
+    off.finish()  # off: nothing happens
+    assert off.summary()["final_tried"] == 0 and not off.final_done

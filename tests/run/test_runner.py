@@ -532,3 +532,26 @@ def test_a_run_writes_its_report_beside_its_results_not_over_the_committed_one(t
     assert not (tmp_path / "reports").exists()
     rc, _, err = run_cli(capsys, "run", p, "-o", "res", "-q", "--report", "reports/one")  # on request only
     assert rc == 0 and (tmp_path / "reports" / "one" / "README.md").exists()
+
+
+def test_finish_runs_once_after_the_last_step_and_its_time_is_mapping_time():
+    """``Estimator.finish()`` (a pose graph's final optimisation) runs once, after the last step and
+    before the trajectory is read; the record says how long it took and counts that in the run's
+    mapping and CPU time."""
+    from bench.run import execute, load_plugin
+    from bench.run.specs import DataSpec, RunSpec
+
+    load_plugin(str(ROOT / "tests" / "plugins" / "finishing_estimator.py"))
+
+    def run(shift):
+        spec = RunSpec(suite="t", experiment="t", estimator="test-finishing", params=(("shift", shift),),
+                       data=DataSpec(kind="scene", ref="scene_1", sensor="sparse", max_frames=20), seed=0)
+        payload = execute(spec)
+        assert payload["record"]["status"] == "ok", payload["record"]["error"]
+        return payload
+
+    moved, still = run(1.0), run(0.0)
+    np.testing.assert_allclose(moved["final"][:, 0] - still["final"][:, 0], 1.0)  # finish() came before trajectory()
+    np.testing.assert_allclose(moved["online"], still["online"])  # and after every step
+    rec = moved["record"]
+    assert rec["finish_s"] > 0 and rec["mapping_s"] >= rec["finish_s"]
