@@ -1,6 +1,7 @@
 """Cost of the pose-graph estimator on the Intel log (run: pytest tests/benchmarks --benchmark-only;
 add ``--benchmark-timer time.process_time`` for CPU time): one node update (front end, loop search
-and iSAM2 update), and the back end's optimisation of the whole graph at an accepted loop."""
+and iSAM2 update), the back end's optimisation of the whole graph at an accepted loop, and the
+final pass at the end of the data."""
 import numpy as np
 import pytest
 
@@ -56,3 +57,22 @@ def test_intel_optimisation_after_a_loop(benchmark, shared_data):
     benchmark.group = "real log intel, graph-slam, optimisation at a loop"
     benchmark.extra_info["nodes"] = est.summary()["nodes"]
     benchmark.pedantic(optimise, rounds=10, iterations=1, warmup_rounds=1)
+
+
+def test_intel_final_pass(benchmark, shared_data):
+    """The final pass (``finish``: every node matched again in its nearest other submaps, then
+    Levenberg-Marquardt over the whole graph) after Intel's first 2000 frames; each round starts again
+    from the online graph."""
+    est, _ = _intel(shared_data, 2000)
+
+    def final_pass():
+        est.final_done = False
+        if hasattr(est, "_before_final"):
+            est.values, est.est = est._before_final
+        est.finish()
+
+    benchmark.group = "real log intel, graph-slam, final pass"
+    benchmark.pedantic(final_pass, rounds=3, iterations=1, warmup_rounds=1)
+    s = est.summary()
+    benchmark.extra_info.update(nodes=s["nodes"], constraints_per_round=s["final_constraints"] // 4)
+    assert est.final_done and s["final_constraints"] > 0
