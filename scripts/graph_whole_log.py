@@ -1,5 +1,6 @@
-"""graph-slam on a whole log: the relation error of iSAM2's estimate, then of Levenberg-Marquardt
-over the whole graph from it (docs/graph-slam.md, "What was tried").
+"""graph-slam on a whole log: the relation error of iSAM2's estimate, of Levenberg-Marquardt over the
+whole graph from it (docs/graph-slam.md, "What was tried"), and of the final pass (``finish()``,
+what a run scores; docs/graph-slam.md#the-final-pass).
 
     python scripts/graph_whole_log.py intel
     python scripts/graph_whole_log.py aces submap_nodes=40 loop_candidates=4
@@ -43,11 +44,20 @@ def main(argv=None) -> int:
     print(f"{args.log} {params}: iSAM2 {r0['rel_trans_mean']:.4f} m {r0['rel_rot_mean']:.3f} deg, {cpu:.1f} CPU s, "
           f"{len(est.node_frame)} nodes, loops {est.loops_accepted} accepted of {est.loops_tried} tried", flush=True)
     t1 = time.process_time()
-    values, iterations = est.batch_optimise(max_iterations=args.lm_iterations)
+    values, iterations = est.batch_optimise(max_iterations=args.lm_iterations)  # the online factors only
     lm_cpu = time.process_time() - t1
-    est.est, est.isam = _poses(values, len(est.node_frame)), None  # the trajectory of LM's solution
+    if est.final_pass:
+        t2 = time.process_time()
+        est.finish()
+        r2 = relation_error(est.trajectory(), ds.relations)
+        s = est.summary()
+        print(f"{args.log} {params}: the final pass ({s['final_constraints']} constraints of {s['final_tried']} "
+              f"matches, {s['final_iterations']} LM iterations, {time.process_time() - t2:.1f} CPU s): "
+              f"{r2['rel_trans_mean']:.4f} m {r2['rel_rot_mean']:.3f} deg", flush=True)
+    est.final_done = True  # the trajectory of LM's solution over the online factors
+    est.est = _poses(values, len(est.node_frame))
     r1 = relation_error(est.trajectory(), ds.relations)
-    print(f"{args.log} {params}: LM from it ({iterations} iterations, {lm_cpu:.1f} CPU s): "
+    print(f"{args.log} {params}: LM from iSAM2's estimate ({iterations} iterations, {lm_cpu:.1f} CPU s): "
           f"{r1['rel_trans_mean']:.4f} m {r1['rel_rot_mean']:.3f} deg")
     return 0
 
