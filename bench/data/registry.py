@@ -336,10 +336,66 @@ def status(name: str) -> dict:
             "relations": rel, "bag": e.bag.path, "path": str(cache_root() / e.name) if here else ""}
 
 
+# the modules whose code decides what a bag reads as: a parsed log is kept for one version of them
+_READER_FILES = ("rosbag.py", "carmen.py", "dataset.py", "readers.py", "sensors.py", "safe_io.py")
+
+
+def _parsed_path(entry: LogEntry, resolution: float, options: dict) -> Path:
+    """Where the Dataset parsed from ``entry``'s bag with these options is kept: named by a hash of
+    the files' sha256 (the registry's: verified on fetch), the options and the reader's code."""
+    h = hashlib.sha256()
+    for role in sorted(entry.files):
+        h.update(f"{role}={entry.files[role].sha256};".encode())
+    h.update(repr((float(resolution), sorted((k, repr(v)) for k, v in options.items()))).encode())
+    for k in sorted(options):  # an option naming a file (another relations or ground-truth file): its version too
+        try:
+            st = Path(str(options[k])).stat()
+            h.update(f"{k}:{st.st_size}:{st.st_mtime_ns};".encode())
+        except (OSError, ValueError):
+            pass
+    here = Path(__file__).resolve().parent
+    for fname in _READER_FILES:
+        h.update((here / fname).read_bytes())
+    import numpy
+
+    h.update(f"numpy {numpy.__version__}; {sys.version_info[:2]}".encode())
+    return cache_root() / entry.name / f"parsed-{h.hexdigest()[:20]}.pkl"
+
+
 def open_log(name: str, resolution: float = 0.05, **options):
-    """The Dataset of log ``name`` from its bag and relations (fetched first where needed)."""
+    """The Dataset of log ``name`` from its bag and relations (fetched first where needed).
+
+    Reading a bag deserialises every message (Intel: 67 000 of them, about 3 s); the Dataset it
+    gives is kept beside the bag in the cache (``parsed-<hash>.pkl``, 20 MB for Intel) and read from
+    there while the bag, the options and the reader's code are the same. A kept file that cannot be
+    read is read from the bag again and replaced."""
+    import pickle
+
     from bench.data.rosbag import read_rosbag
 
     files = fetch(name, notice=True)
+    entry = get(name)
+    given = dict(options)  # the relations file is the registry's (its sha256 is in the key)
     options.setdefault("relations", str(files["relations_file"]))
-    return read_rosbag(files["bag"], resolution=resolution, name=name, **options)
+    kept = _parsed_path(entry, resolution, given)
+    try:
+        with open(kept, "rb") as fh:
+            ds = pickle.load(fh)
+        if getattr(ds, "name", None) == name and len(ds) > 0:
+            return ds
+    except FileNotFoundError:
+        pass
+    except Exception:  # damaged or from another version: read the bag again, below
+        pass
+    ds = read_rosbag(files["bag"], resolution=resolution, name=name, **options)
+    try:
+        tmp = kept.with_name(f"{kept.name}.{os.getpid()}.tmp")
+        with open(tmp, "wb") as fh:
+            pickle.dump(ds, fh, protocol=pickle.HIGHEST_PROTOCOL)
+        os.replace(tmp, kept)
+    except OSError:  # a read-only cache: the bag is read on every run, nothing is lost
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+    return ds

@@ -223,6 +223,33 @@ def test_a_log_name_works_wherever_a_dataset_does(aces_mirror, capsys):
     assert rc == 0 and s["scans"] == 7374 and s["relations"] == 1279 and s["beams"] == 180
 
 
+def test_a_parsed_log_is_kept_and_read_back_the_same_until_something_it_depends_on_changes(aces_mirror, monkeypatch):
+    import numpy as np
+
+    from bench.data import rosbag
+    from bench.data.sources import open_dataset
+
+    first = open_dataset("aces")
+    kept = sorted((R.cache_root() / "aces").glob("parsed-*.pkl"))
+    assert len(kept) == 1
+    calls = []
+    real = rosbag.read_rosbag
+    monkeypatch.setattr(rosbag, "read_rosbag", lambda *a, **k: calls.append(1) or real(*a, **k))
+    again = open_dataset("aces")
+    assert calls == []  # the bag was not read again
+    assert np.array_equal(first.ranges, again.ranges) and np.array_equal(first.odom, again.odom)
+    assert np.array_equal(first.relations, again.relations) and first.meta == again.meta
+    assert again.setup().lidar.angles.tolist() == first.setup().lidar.angles.tolist()
+    # other reader options are another file; a damaged file is read from the bag again and replaced
+    open_dataset("aces", resolution=0.1)
+    assert len(calls) == 1 and len(list((R.cache_root() / "aces").glob("parsed-*.pkl"))) == 2
+    kept[0].write_bytes(b"not a pickle")
+    third = open_dataset("aces")
+    assert len(calls) == 2 and np.array_equal(third.ranges, first.ranges)
+    open_dataset("aces")
+    assert len(calls) == 2
+
+
 def test_a_suite_skips_a_log_it_cannot_get_and_runs_it_once_it_can(aces_mirror, tmp_path, capsys, monkeypatch):
     suite = tmp_path / "s.toml"
     suite.write_text('name = "s"\nseeds = [0]\n[[experiment]]\nname = "e"\nlogs = ["aces", "fr079"]\n'
