@@ -362,7 +362,7 @@ class GridFastSLAM(Estimator):
         from .kernels import scoring as sc
 
         c = self.config
-        self.loop_counts = None  # (old hits at the plain match, beams, beams judged, best count, best elsewhere)
+        self.loop_counts = None  # (old hits at the plain match, beams, beams judged, best count, best elsewhere: exact where it can spoil the best's uniqueness)
         mp = self.mp
         res = mp[sc.RES]
         rows, cols = int(mp[sc.ROWS]), int(mp[sc.COLS])
@@ -409,8 +409,11 @@ class GridFastSLAM(Estimator):
         k = int(math.ceil(hit))
         di, dj = np.mgrid[-k:k + 1, -k:k + 1]
         near = ndimage.binary_dilation(old, structure=di * di + dj * dj <= hit * hit).astype(np.uint8)
-        counts = ls.correlate(near, i0, j0, ox, oy, res, x, y, th, ranges, self.ca, self.sa, self.bidx,
-                              mp[sc.MAXR], mp[sc.MINR], reach, 1, step, turns)
+        # the fine counts where the bound says a pose can still be accepted or can still spoil the
+        # best one's uniqueness (correlate_bounded: the same decision as the full search)
+        floor = need - c.loop_unique * full
+        counts = ls.correlate_bounded(near, i0, j0, ox, oy, res, x, y, th, ranges, self.ca, self.sa, self.bidx,
+                                      mp[sc.MAXR], mp[sc.MINR], reach, step, turns, bound, K, floor)
         top = counts.max()
         # the hit mask makes the peak a plateau a hit radius wide: take its pose nearest its centroid
         plateau = np.argwhere(counts == top)

@@ -170,6 +170,66 @@ def correlate(near, i0, j0, ox, oy, res, x, y, th, ranges, ca, sa, bidx, max_ran
     return counts
 
 
+@njit(cache=True)
+def correlate_bounded(near, i0, j0, ox, oy, res, x, y, th, ranges, ca, sa, bidx, max_range, min_range, reach,
+                      turn_step, turns, bound, stride, floor):
+    """``correlate``'s fine counts (stride 1), computed only for the poses whose coarse bound (the
+    ``correlate`` of stride ``stride`` (odd), ``bound``) is at least ``floor``; the others read 0.
+    Each pruned pose's count is at most its bound, so below ``floor``: every count that reaches it
+    is the full search's, and so are the maximum and its plateau wherever the maximum reaches it.
+    The loop search asks for a best pose of at least ``need`` beaten by none elsewhere within the
+    uniqueness margin; with ``floor`` = need - margin its decision is the full search's, at the
+    cost of the poses a loop can still be at (away from loops, a few in a thousand)."""
+    H, W = near.shape
+    nt = 2 * turns + 1
+    S = 2 * reach + 1
+    counts = np.zeros((nt, S, S), dtype=np.int32)
+    turns_c = (bound.shape[0] - 1) // 2
+    reach_c = (bound.shape[1] - 1) // 2
+    half = stride // 2
+    B = bidx.shape[0]
+    ci = np.empty(B, dtype=np.int64)
+    cj = np.empty(B, dtype=np.int64)
+    for a in range(nt):
+        ac = (a - turns + half + stride * turns_c) // stride  # the coarse turn within half a coarse step
+        any_live = False
+        for dic in range(bound.shape[1]):
+            for djc in range(bound.shape[2]):
+                if bound[ac, dic, djc] >= floor:
+                    any_live = True
+                    break
+            if any_live:
+                break
+        if not any_live:
+            continue
+        t = th + (a - turns) * turn_step
+        c = np.cos(t)
+        s = np.sin(t)
+        nb = 0
+        for kk in range(B):
+            k = bidx[kk]
+            r = ranges[k]
+            if r >= max_range or r < min_range or r != r:
+                continue
+            cj[nb] = int(np.floor((x + r * (c * ca[k] - s * sa[k]) - ox) / res)) - j0 - reach
+            ci[nb] = int(np.floor((y + r * (s * ca[k] + c * sa[k]) - oy) / res)) - i0 - reach
+            nb += 1
+        for di in range(S):
+            dic = (di - reach + half + stride * reach_c) // stride
+            for dj in range(S):
+                djc = (dj - reach + half + stride * reach_c) // stride
+                if bound[ac, dic, djc] < floor:
+                    continue
+                n = 0
+                for b in range(nb):
+                    ii = ci[b] + di
+                    jj = cj[b] + dj
+                    if 0 <= ii < H and 0 <= jj < W and near[ii, jj]:
+                        n += 1
+                counts[a, di, dj] = n
+    return counts
+
+
 def coarse_radius(hit, far_turn):
     """Cells by which a coarse search's mask is dilated beyond the old cells (``correlate``): a fine
     pose within one cell per axis and half a coarse turn of a coarse one moves an end point by

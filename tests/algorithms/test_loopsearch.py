@@ -141,6 +141,40 @@ def test_the_coarse_search_bounds_every_fine_count_it_covers(seed, hit):
                 assert bound[ac, ic, jc] >= fine[a, i, j], (a, i, j)
 
 
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(1.0, 3.0), st.floats(0.0, 1.0))
+def test_the_bounded_fine_search_gives_every_count_that_can_reach_its_floor(seed, hit, level):
+    """``correlate_bounded`` skips the fine poses whose coarse bound is under its floor: every pose
+    it counts is counted as ``correlate`` counts it, every pose it skips counts under the floor in
+    the full search, and so the best pose, its plateau and the best pose elsewhere (where it reaches
+    the floor) are the full search's."""
+    rng = np.random.default_rng(seed)
+    old = (rng.random((160, 170)) < 0.02).astype(np.uint8)
+    old[60:100, 70:75] = 1  # a wall, so that some poses count many end points
+    k = math.ceil(hit)
+    di, dj = np.mgrid[-k:k + 1, -k:k + 1]
+    near = ndimage.binary_dilation(old, structure=di * di + dj * dj <= hit * hit).astype(np.uint8)
+    max_range = 3.0
+    angles = np.linspace(-math.pi, math.pi, 60, endpoint=False)
+    ranges = rng.uniform(0.2, max_range, 60)
+    step = hit * RES / max_range
+    reach, turns, K = 9, 6, 3
+    x, y, th = 4.1, 4.3, rng.uniform(-math.pi, math.pi)
+    args = (x, y, th, ranges, np.cos(angles), np.sin(angles), np.arange(60, dtype=np.int64), max_range, 0.0)
+    fine = ls.correlate(near, 0, 0, 0.0, 0.0, RES, *args, reach, 1, step, turns)
+    grow = ls.coarse_radius(hit, max_range * step / RES)
+    coarse = ndimage.maximum_filter(old, size=2 * grow + 1, mode="constant")
+    bound = ls.correlate(coarse, 0, 0, 0.0, 0.0, RES, *args, -(-reach // K), K, K * step, -(-turns // K))
+    floor = level * fine.max()
+    got = ls.correlate_bounded(near, 0, 0, 0.0, 0.0, RES, *args, reach, step, turns, bound, K, floor)
+    counted = got == fine
+    assert (fine[~counted] < floor).all()  # what it skipped could not reach the floor
+    assert (got[~counted] == 0).all()
+    assert np.array_equal(fine >= floor, (got >= floor) & counted) or floor == 0
+    assert got.max() == fine.max()
+    assert np.array_equal(np.argwhere(got == got.max()), np.argwhere(fine == fine.max()))
+
+
 def _box_ranges(pose, angles, walls):
     """Ranges from ``pose`` to the nearest of axis-parallel wall segments ((x0, y0, x1, y1), ...)."""
     x, y, th = pose
@@ -272,6 +306,8 @@ def test_the_discount_does_not_lower_the_uniqueness_margin():
     est, matched, full, true, _ = _back_from_the_corridor(loop_unique=0.0)
     oldest = est.travel - est.loop_age
     assert _search(est, matched, full, oldest) is not None
+    est.config.loop_unique = 1.0  # no pose is unique by a whole scan: refused, with every pose counted
+    assert _search(est, matched, full, oldest) is None
     n0, beams, judged, top, second = est.loop_counts
     assert judged < beams  # the discount is on
     margin = top - second
