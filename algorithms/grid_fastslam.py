@@ -91,6 +91,13 @@ NOISY_MATCH_PRIOR = 0.5
 # corridor_ring seed 0, long_loop seed 7 and scene_1 seed 0 (docs/corridors.md); 1 cost scene_1.
 # The normals are lines fitted to each end point's neighbours, BLIND_HALF beams either side within
 # BLIND_GATE m
+# the proposal's samples about the matched pose. Drawn from (a noisy sensor), 20 fit the Gaussian's
+# mean and covariance. Kept at the mode (a precise sensor), they only estimate the importance
+# weight, and 10 do: Intel / ACES seeds 0-5, mean relation error 0.0314 / 0.0457 m with 20 samples,
+# 0.0310 / 0.0465 m with 10 (0.0305 / 0.0475 m with 5; 3 lost ACES seed 0: 0.062 m; weighing the
+# matched pose alone lost Intel seeds 1 and 2: 1.2 m), for a fifth less CPU (docs/reproducibility.md)
+DRAW_PROPOSAL_SAMPLES = 20
+MODE_PROPOSAL_SAMPLES = 10
 BLIND_RATIO = 0.1
 BLIND_HALF = 3
 BLIND_GATE = 0.5
@@ -146,7 +153,7 @@ class GridFastSLAM(Estimator):
         loop_unique: float = 0.15  # ... and beat the best pose elsewhere (over 4 hits away) by this fraction of every beam
         loop_recent: int = -1  # 1: the accept and gain fractions are of the beams less the ones only the map made since explains (at most half the scan; the unique margin stays of every beam); 0: of every beam; -1: 1 for a scanner that sees behind it (over 270 deg), else 0
         blind_ratio: float = -1.0  # keep the motion sample along the directions where the scan's information is under this many times the motion model's (kernels.degeneracy); 0: off; -1: 0.1 when the matcher seeks the likelihood's mode (match_prior 0: a sensor precise to under a cell), else 0 (its mode has the motion prior already)
-        proposal_samples: int = 20
+        proposal_samples: int = -1  # poses sampled about the matched one; -1: 20 where the new pose is drawn from the Gaussian they fit, 10 where they only weigh the matched pose (proposal_draw mode)
         proposal_draw: str = "auto"  # "gaussian": draw the new pose from the fitted Gaussian; "mode": keep the matched pose (GMapping); "auto": mode for a sensor precise to under a cell
         proposal_sigma: tuple = (0.0, 0.0, 0.01)  # x, y (m; 0: half a cell), theta (rad)
         linear_update: float = -1.0  # m of travel between updates; -1: 0.5 on recorded data, 0 (every frame) in simulation
@@ -172,8 +179,8 @@ class GridFastSLAM(Estimator):
                 raise ValueError(f"no_return must be 'free' or 'skip', got {self.no_return!r}")
             if self.proposal_draw not in ("auto", "gaussian", "mode"):
                 raise ValueError(f"proposal_draw must be 'auto', 'gaussian' or 'mode', got {self.proposal_draw!r}")
-            if self.proposal_samples < 1 or self.max_beams < 1:
-                raise ValueError("proposal_samples and max_beams must be >= 1")
+            if (self.proposal_samples < 1 and self.proposal_samples != -1) or self.max_beams < 1:
+                raise ValueError("need proposal_samples >= 1 (or -1: from the proposal) and max_beams >= 1")
             if self.match_prior < 0 and self.match_prior != -1:
                 raise ValueError(f"match_prior must be >= 0 or -1 (auto), got {self.match_prior}")
             if self.blind_ratio < 0 and self.blind_ratio != -1:
@@ -254,6 +261,10 @@ class GridFastSLAM(Estimator):
         # the Gaussian fitted to them measures the spacing: keep the matched pose (GMapping), and
         # temper the weight of 90 beams whose errors are correlated (one wall, one map error)
         self.at_mode = c.proposal_draw == "mode" or (c.proposal_draw == "auto" and precise)
+        # at the mode the samples only estimate the weight (the Monte Carlo p(z | x_{t-1}, u)); a
+        # draw needs enough of them to fit a 3-d mean and covariance
+        self.proposal_samples = (int(c.proposal_samples) if c.proposal_samples > 0
+                                 else (MODE_PROPOSAL_SAMPLES if self.at_mode else DRAW_PROPOSAL_SAMPLES))
         self.weight_gain = float(c.weight_gain) if c.weight_gain >= 0 else (PRECISE_WEIGHT_GAIN if precise else 1.0)
         # a precise sensor's likelihood dominates the motion prior wherever the scan constrains the
         # pose, and the matcher must be free to jump to an old map at a loop (GMapping's likelihood
@@ -527,7 +538,7 @@ class GridFastSLAM(Estimator):
                 diag["blind"] = float(np.mean(mu < self.blind_ratio))
         else:
             matched, ok = moved, np.zeros(N, dtype=np.bool_)
-        z_samp = rng.standard_normal((N, c.proposal_samples, 3))
+        z_samp = rng.standard_normal((N, self.proposal_samples, 3))
         z_new = rng.standard_normal((N, 3))
         new, dlogw, _ = sc.gaussian_proposal(maps.pool, maps.table, prev, matched, ok, moved, z_samp, z_new,
                                              self.prop_sigma, ranges, self.ca, self.sa, self.bidx, self.mp,
