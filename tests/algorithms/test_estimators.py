@@ -384,16 +384,28 @@ def test_proposal_at_mode_keeps_the_matched_pose_and_weighs_it_as_the_gaussian_d
     np.testing.assert_allclose(w_mode, w_draw)  # the importance weight does not depend on the draw
 
 
-@pytest.mark.parametrize("sensor, mode, gain", [("lidar-2d", True, 0.3), ("reference", False, 1.0)])
-def test_proposal_draw_and_weight_gain_follow_the_sensor_precision(sensor, mode, gain):
+@pytest.mark.parametrize("sensor, mode, gain, samples", [("lidar-2d", True, 0.3, 10), ("reference", False, 1.0, 20)])
+def test_proposal_draw_weight_gain_and_samples_follow_the_sensor_precision(sensor, mode, gain, samples):
     ds = dataset_for("scene_1", seed=0, sensor=sensor)
     est = ESTIMATORS.create("fastslam", particles=4)
     est.reset(ds.setup(), np.random.default_rng(0))
     assert (ds.setup().lidar.range_sigma < ds.setup().map_spec.resolution) == mode
     assert est.at_mode == mode and est.weight_gain == gain
+    # kept at the mode, the samples only weigh the pose: fewer do; a draw fits a Gaussian to them
+    assert est.proposal_samples == samples
     est = ESTIMATORS.create("fastslam", particles=4, proposal_draw="gaussian" if mode else "mode", weight_gain=0.5)
     est.reset(ds.setup(), np.random.default_rng(0))
     assert est.at_mode == (not mode) and est.weight_gain == 0.5
+    assert est.proposal_samples == (20 if mode else 10)  # the samples follow the draw, not the sensor
+    est = ESTIMATORS.create("fastslam", particles=4, proposal_samples=7)
+    est.reset(ds.setup(), np.random.default_rng(0))
+    assert est.proposal_samples == 7
+    est.step(next(iter(ds.frames())))
+    f = list(ds.frames())[1]
+    est.step(f)  # an update with 7 samples per particle runs
+    assert est.diagnostics["updated"]
+    with pytest.raises(ValueError, match="proposal_samples"):
+        ESTIMATORS.create("fastslam", proposal_samples=0)
     with pytest.raises(ValueError, match="proposal_draw"):
         ESTIMATORS.create("fastslam", proposal_draw="median")
 
