@@ -78,7 +78,7 @@ def run_specs(specs, out, jobs: int | None = None, scheduler: str | None = None,
     from tqdm import tqdm
 
     tty = sys.stderr.isatty()
-    bar = tqdm(total=len(todo), disable=not progress, unit="run", dynamic_ncols=True, file=sys.stderr,
+    bar = tqdm(total=len(todo) + len(missing), disable=not progress, unit="run", dynamic_ncols=True, file=sys.stderr,
                mininterval=0.5 if tty else 10.0)
 
     def record(rid, spec, payload):

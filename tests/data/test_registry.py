@@ -255,8 +255,9 @@ def test_a_suite_skips_a_log_it_cannot_get_and_runs_it_once_it_can(aces_mirror, 
     suite.write_text('name = "s"\nseeds = [0]\n[[experiment]]\nname = "e"\nlogs = ["aces", "fr079"]\n'
                      'estimators = ["odometry"]\nmax_frames = 30\n')
     out = tmp_path / "res"
-    rc, _, err = run_cli(capsys, "run", str(suite), "-o", out, "--jobs", "1", "--quiet")
+    rc, _, err = run_cli(capsys, "run", str(suite), "-o", out, "--jobs", "1")
     assert rc == 0
+    assert "2/2 [" in err  # the progress bar counts the skipped run in its total, as it counts it done
     last = err.strip().splitlines()[-1]
     assert last.startswith("skipped 1 log not available here") and "fr079" in last and "data fetch fr079" in last
     from bench.run import load_results
