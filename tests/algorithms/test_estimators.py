@@ -400,9 +400,8 @@ def test_proposal_draw_weight_gain_and_samples_follow_the_sensor_precision(senso
     est = ESTIMATORS.create("fastslam", particles=4, proposal_samples=7)
     est.reset(ds.setup(), np.random.default_rng(0))
     assert est.proposal_samples == 7
-    est.step(next(iter(ds.frames())))
-    f = list(ds.frames())[1]
-    est.step(f)  # an update with 7 samples per particle runs
+    for f in list(ds.frames())[:2]:  # the first frame maps, the second is an update with 7 samples a particle
+        est.step(f)
     assert est.diagnostics["updated"]
     with pytest.raises(ValueError, match="proposal_samples"):
         ESTIMATORS.create("fastslam", proposal_samples=0)

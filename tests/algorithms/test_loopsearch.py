@@ -108,15 +108,15 @@ def test_correlate_counts_the_end_points_of_every_shifted_and_turned_scan(seed, 
                 assert counts[a, di, dj] == near[i[inside], j[inside]].sum(), (a, di, dj)
 
 
-@settings(max_examples=20, deadline=None)
-@given(st.integers(0, 2**32 - 1), st.floats(1.0, 3.0))
-def test_the_coarse_search_bounds_every_fine_count_it_covers(seed, hit):
-    """The branch-and-bound test of the loop search is exact: every third shift and turn, on the old
-    cells dilated by ``coarse_radius``, counts at least as many end points as any fine pose within
-    one cell per axis and one fine turn of it, so a search whose bound is below the acceptance
-    threshold could not have accepted."""
+def _coarse_and_fine(seed, hit, density, wall=False):
+    """A random old map (``density`` of its cells set, and with ``wall`` a 40-cell wall) dilated by
+    ``hit``, a 60-beam scan over it, and that scan's fine counts (``correlate``, stride 1) and coarse
+    bound (stride 3 on the old cells dilated by ``coarse_radius``): (fine, bound, near, args, reach,
+    turns, step, K)."""
     rng = np.random.default_rng(seed)
-    old = (rng.random((160, 170)) < 0.01).astype(np.uint8)
+    old = (rng.random((160, 170)) < density).astype(np.uint8)
+    if wall:
+        old[60:100, 70:75] = 1  # so that some poses count many end points
     k = math.ceil(hit)
     di, dj = np.mgrid[-k:k + 1, -k:k + 1]
     near = ndimage.binary_dilation(old, structure=di * di + dj * dj <= hit * hit).astype(np.uint8)
@@ -130,8 +130,19 @@ def test_the_coarse_search_bounds_every_fine_count_it_covers(seed, hit):
     fine = ls.correlate(near, 0, 0, 0.0, 0.0, RES, *args, reach, 1, step, turns)
     grow = ls.coarse_radius(hit, max_range * step / RES)
     coarse = ndimage.maximum_filter(old, size=2 * grow + 1, mode="constant")
+    bound = ls.correlate(coarse, 0, 0, 0.0, 0.0, RES, *args, -(-reach // K), K, K * step, -(-turns // K))
+    return fine, bound, near, args, reach, turns, step, K
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(1.0, 3.0))
+def test_the_coarse_search_bounds_every_fine_count_it_covers(seed, hit):
+    """The branch-and-bound test of the loop search is exact: every third shift and turn, on the old
+    cells dilated by ``coarse_radius``, counts at least as many end points as any fine pose within
+    one cell per axis and one fine turn of it, so a search whose bound is below the acceptance
+    threshold could not have accepted."""
+    fine, bound, _, _, reach, turns, _, K = _coarse_and_fine(seed, hit, 0.01)
     rc, tc = -(-reach // K), -(-turns // K)
-    bound = ls.correlate(coarse, 0, 0, 0.0, 0.0, RES, *args, rc, K, K * step, tc)
     for a in range(2 * turns + 1):
         ac = round((a - turns) / K) + tc
         for i in range(2 * reach + 1):
@@ -148,23 +159,7 @@ def test_the_bounded_fine_search_gives_every_count_that_can_reach_its_floor(seed
     it counts is counted as ``correlate`` counts it, every pose it skips counts under the floor in
     the full search, and so the best pose, its plateau and the best pose elsewhere (where it reaches
     the floor) are the full search's."""
-    rng = np.random.default_rng(seed)
-    old = (rng.random((160, 170)) < 0.02).astype(np.uint8)
-    old[60:100, 70:75] = 1  # a wall, so that some poses count many end points
-    k = math.ceil(hit)
-    di, dj = np.mgrid[-k:k + 1, -k:k + 1]
-    near = ndimage.binary_dilation(old, structure=di * di + dj * dj <= hit * hit).astype(np.uint8)
-    max_range = 3.0
-    angles = np.linspace(-math.pi, math.pi, 60, endpoint=False)
-    ranges = rng.uniform(0.2, max_range, 60)
-    step = hit * RES / max_range
-    reach, turns, K = 9, 6, 3
-    x, y, th = 4.1, 4.3, rng.uniform(-math.pi, math.pi)
-    args = (x, y, th, ranges, np.cos(angles), np.sin(angles), np.arange(60, dtype=np.int64), max_range, 0.0)
-    fine = ls.correlate(near, 0, 0, 0.0, 0.0, RES, *args, reach, 1, step, turns)
-    grow = ls.coarse_radius(hit, max_range * step / RES)
-    coarse = ndimage.maximum_filter(old, size=2 * grow + 1, mode="constant")
-    bound = ls.correlate(coarse, 0, 0, 0.0, 0.0, RES, *args, -(-reach // K), K, K * step, -(-turns // K))
+    fine, bound, near, args, reach, turns, step, K = _coarse_and_fine(seed, hit, 0.02, wall=True)
     floor = level * fine.max()
     got = ls.correlate_bounded(near, 0, 0, 0.0, 0.0, RES, *args, reach, step, turns, bound, K, floor)
     counted = got == fine
