@@ -82,6 +82,13 @@ PRECISE_WEIGHT_GAIN = 0.3
 # prior, its log-likelihood halved: an end point's distance to the map is the difference of two
 # measurements of that noise (the scan's and the ones that built the map), so its variance is 2 sigma^2
 NOISY_MATCH_PRIOR = 0.5
+# the proposal's samples about the matched pose. Drawn from (a noisy sensor), 20 fit the Gaussian's
+# mean and covariance. Kept at the mode (a precise sensor), they only estimate the importance
+# weight, and 10 do: Intel / ACES seeds 0-5, mean relation error 0.0314 / 0.0457 m with 20 samples,
+# 0.0310 / 0.0465 m with 10 (0.0305 / 0.0475 m with 5; 3 lost ACES seed 0: 0.062 m; weighing the
+# matched pose alone lost Intel seeds 1 and 2: 1.2 m), for a fifth less CPU (docs/reproducibility.md)
+DRAW_PROPOSAL_SAMPLES = 20
+MODE_PROPOSAL_SAMPLES = 10
 # the blind directions of a match (kernels.degeneracy): where the scan's information along a
 # direction is under BLIND_RATIO times the motion model's, the particle's matched pose moves toward
 # its motion-model sample (all the way where the scan says nothing). 0.1: the scan knows that
@@ -91,13 +98,6 @@ NOISY_MATCH_PRIOR = 0.5
 # corridor_ring seed 0, long_loop seed 7 and scene_1 seed 0 (docs/corridors.md); 1 cost scene_1.
 # The normals are lines fitted to each end point's neighbours, BLIND_HALF beams either side within
 # BLIND_GATE m
-# the proposal's samples about the matched pose. Drawn from (a noisy sensor), 20 fit the Gaussian's
-# mean and covariance. Kept at the mode (a precise sensor), they only estimate the importance
-# weight, and 10 do: Intel / ACES seeds 0-5, mean relation error 0.0314 / 0.0457 m with 20 samples,
-# 0.0310 / 0.0465 m with 10 (0.0305 / 0.0475 m with 5; 3 lost ACES seed 0: 0.062 m; weighing the
-# matched pose alone lost Intel seeds 1 and 2: 1.2 m), for a fifth less CPU (docs/reproducibility.md)
-DRAW_PROPOSAL_SAMPLES = 20
-MODE_PROPOSAL_SAMPLES = 10
 BLIND_RATIO = 0.1
 BLIND_HALF = 3
 BLIND_GATE = 0.5

@@ -6,6 +6,11 @@ busy with one run per worker, and there threads only add their own overhead. A s
 a many-core machine finishes sooner threaded: set ``FASTSLAM_BENCH_PARALLEL=1`` before the first
 import (its compiled kernels are cached apart). The results are the same either way: every
 threaded loop writes one particle's (or pose's) own rows.
+
+A kernel called from a ``fastmath`` kernel states ``fastmath`` itself: numba compiles a callee
+that does not with its caller's flags and keeps that one machine code for the signature, in the
+process and in the compile cache, so the simulator's ray casts would compute with fast math or not
+depending on which kernel compiled first (tests/algorithms/test_fastmath_inheritance.py).
 """
 import os
 

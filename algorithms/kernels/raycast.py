@@ -7,7 +7,7 @@ from numba import njit, prange
 from ._jit import PARALLEL
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)  # stated: a caller's fastmath would be inherited (kernels/_jit.py)
 def dda_init(px, py, ca, sa):
     """Start of an Amanatides & Woo traversal from (px, py) (cell units) along (ca, sa):
     (i, j, step_i, step_j, t_max_x, t_max_y, t_delta_x, t_delta_y)."""
@@ -40,7 +40,7 @@ def dda_init(px, py, ca, sa):
     return i, j, step_i, step_j, tmx, tmy, tdx, tdy
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def dda_step(i, j, step_i, step_j, tmx, tmy, tdx, tdy):
     """One step of the traversal into the next cell: (t at the crossed boundary, i, j, tmx, tmy).
     The ray casts use it; the map-update kernels (``tilemap``) step inline because they walk runs

@@ -35,7 +35,7 @@ MAX_WINDOW = 16
 FRONT_STEP = 1.4142135623730951  # cells back along the beam to the cell that must be free
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=True)  # as it always compiled, inheriting score_one's
 def _cast_tiles(pool, table, p, x, y, c, s, mp):
     ox, oy, res = mp[OX], mp[OY], mp[RES]
     rows, cols = int(mp[ROWS]), int(mp[COLS])

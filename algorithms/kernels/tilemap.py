@@ -34,7 +34,7 @@ LOGODDS, SUM_X, SUM_Y, HITS, STAMP = 0, 1, 2, 3, 4
 CHANNELS = 5
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=False)
 def tile_get(pool, table, p, i, j, rows, cols):
     if i < 0 or j < 0 or i >= rows or j >= cols:
         return np.float32(0.0)

@@ -383,9 +383,7 @@ def open_log(name: str, resolution: float = 0.05, **options):
             ds = pickle.load(fh)
         if getattr(ds, "name", None) == name and len(ds) > 0:
             return ds
-    except FileNotFoundError:
-        pass
-    except Exception:  # damaged or from another version: read the bag again, below
+    except Exception:  # not kept yet, damaged or from another version: read the bag again, below
         pass
     ds = read_rosbag(files["bag"], resolution=resolution, name=name, **options)
     try:

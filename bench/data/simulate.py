@@ -23,7 +23,7 @@ from bench.errors import ConfigError
 from bench.data.scene import Scene, load_scene
 from bench.data.sensors import NoiseModel, get_profile
 
-SIM_VERSION = 1  # bump when the simulator's output changes for the same arguments
+SIM_VERSION = 2  # bump when the simulator's output changes for the same arguments (2: its ray casts are IEEE-exact whatever compiled first)
 
 
 def cache_dir() -> Path:
