@@ -64,24 +64,28 @@ def _front_free(pool, table, p, i, j, ux, uy, rows, cols):
     fj = int(np.floor(j + 0.5 - FRONT_STEP * ux))
     if fi < 0 or fj < 0 or fi >= rows or fj >= cols:
         return True
-    return pool[table[p, fi >> TILE_SHIFT, fj >> TILE_SHIFT], LOGODDS, fi & TILE_MASK, fj & TILE_MASK] <= 0
+    t = table[np.uint64(p), np.uint64(fi >> TILE_SHIFT), np.uint64(fj >> TILE_SHIFT)]
+    return pool[np.uint64(t), np.uint64(LOGODDS), np.uint64(fi & TILE_MASK), np.uint64(fj & TILE_MASK)] <= 0
 
 
 @njit(cache=True, fastmath=True)
 def _cell_d2(pool, table, p, i, j, fx, fy, subcell, oldest):
     """Squared distance (cells) from (fx, fy) to occupied cell (i, j), or _FAR when it is not (or,
-    with ``oldest`` > 0, when it was first hit at a stamp of ``oldest`` or later)."""
-    t = table[p, i >> TILE_SHIFT, j >> TILE_SHIFT]
-    li = i & TILE_MASK
-    lj = j & TILE_MASK
-    if pool[t, LOGODDS, li, lj] <= 0:
+    with ``oldest`` > 0, when it was first hit at a stamp of ``oldest`` or later).
+
+    The indices are unsigned (every one is in range here): numba then compiles no negative-index
+    wrap for them, a tenth of a likelihood evaluation."""
+    t = np.uint64(table[np.uint64(p), np.uint64(i >> TILE_SHIFT), np.uint64(j >> TILE_SHIFT)])
+    li = np.uint64(i & TILE_MASK)
+    lj = np.uint64(j & TILE_MASK)
+    if pool[t, np.uint64(LOGODDS), li, lj] <= 0:
         return _FAR
-    if oldest > 0 and pool[t, STAMP, li, lj] >= oldest:
+    if oldest > 0 and pool[t, np.uint64(STAMP), li, lj] >= oldest:
         return _FAR
     if subcell:
-        n = pool[t, HITS, li, lj]
-        mx = j + (pool[t, SUM_X, li, lj] / n if n > 0 else 0.5)
-        my = i + (pool[t, SUM_Y, li, lj] / n if n > 0 else 0.5)
+        n = pool[t, np.uint64(HITS), li, lj]
+        mx = j + (pool[t, np.uint64(SUM_X), li, lj] / n if n > 0 else 0.5)
+        my = i + (pool[t, np.uint64(SUM_Y), li, lj] / n if n > 0 else 0.5)
     else:
         mx = j + 0.5
         my = i + 0.5
@@ -167,7 +171,7 @@ def score_one(pool, table, p, x, y, th, ranges, ca, sa, bidx, mp, want_log):
     beam = mp[MODEL] == MODEL_BEAM
     want = want_log != 0.0
     for kk in range(bidx.shape[0]):
-        k = bidx[kk]
+        k = np.uint64(bidx[kk])  # a valid beam index (unsigned: no negative-index wrap)
         r = ranges[k]
         if r >= max_range or r < min_range or r != r:
             continue
