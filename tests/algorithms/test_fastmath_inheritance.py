@@ -15,7 +15,7 @@ import textwrap
 import pytest
 
 SCRIPT = textwrap.dedent(r"""
-    import hashlib, inspect, json, sys
+    import hashlib, json, sys
     import numpy as np
     from numba.core.registry import CPUDispatcher
     from algorithms import kernels
@@ -59,6 +59,9 @@ SCRIPT = textwrap.dedent(r"""
                     ir = cres.library.get_llvm_str()
                     # the kernel's own body (its library also holds the callees it links)
                     at = ir.find(f"@{cres.fndesc.mangled_name}(", ir.find("define "))
+                    if at < 0:  # no body to judge: say so rather than pass
+                        inherited.append(f"{mod.__name__}.{name} (its body not found in its IR)")
+                        continue
                     start = ir.rfind("define ", 0, at)
                     ir = ir[start:ir.find("\n}\n", at)]
                     if any(f"{op} fast" in ir or f"{op} reassoc" in ir for op in ("fadd", "fsub", "fmul", "fdiv")):
