@@ -53,6 +53,9 @@ class MapEstimate:
 
 class Estimator:
     needs: frozenset = frozenset({"odometry"})
+    # parameter sets the benchmark's warm-up also runs (besides the defaults) so that kernels a
+    # default reaches only on some sensors are compiled before any run is timed
+    warm_params: tuple = ()
 
     @dataclass
     class Config:

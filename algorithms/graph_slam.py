@@ -351,7 +351,7 @@ class GraphSLAM(Estimator):
                                    self.ca, self.sa, self.bidx, self.coarse_bidx, self.level_mp, c.match_step_xy,
                                    c.match_step_theta, c.match_levels, c.match_iterations, self.lo, self.hi,
                                    np.ascontiguousarray(prev_sub[None, :]), o0, o1, self.alphas, self.match_prior,
-                                   self.loop_off, 0, 1.0, 1.0)
+                                   self.loop_off, 0, 1.0, 1.0, 0.0, np.zeros((1, 7)), np.zeros((1, 7)))
         return m[0], float(frac[0])
 
     def _information(self, s: _Submap, pose):

@@ -110,6 +110,7 @@ def _logodds(p):
 @ESTIMATORS.register("fastslam", "grid FastSLAM 2.0: scan matching, Gaussian proposal, adaptive resampling, best particle")
 class GridFastSLAM(Estimator):
     needs = frozenset({"scan", "odometry"})
+    warm_params = ({"proposal_fit": "laplace"},)  # the warm-up's precise sensor keeps the samples
 
     @dataclass
     class Config:
@@ -153,7 +154,8 @@ class GridFastSLAM(Estimator):
         loop_unique: float = 0.15  # ... and beat the best pose elsewhere (over 4 hits away) by this fraction of every beam
         loop_recent: int = -1  # 1: the accept and gain fractions are of the beams less the ones only the map made since explains (at most half the scan; the unique margin stays of every beam); 0: of every beam; -1: 1 for a scanner that sees behind it (over 270 deg), else 0
         blind_ratio: float = -1.0  # keep the motion sample along the directions where the scan's information is under this many times the motion model's (kernels.degeneracy); 0: off; -1: 0.1 when the matcher seeks the likelihood's mode (match_prior 0: a sensor precise to under a cell), else 0 (its mode has the motion prior already)
-        proposal_samples: int = -1  # poses sampled about the matched one; -1: 20 where the new pose is drawn from the Gaussian they fit, 10 where they only weigh the matched pose (proposal_draw mode)
+        proposal_fit: str = "auto"  # "laplace": the Gaussian and weight of Laplace's method on the matcher's last stencil (kernels.scoring.laplace_proposal: no further evaluations); "samples": proposal_samples poses drawn about the match and weighed (Monte Carlo); "auto": laplace where the new pose is drawn (a sensor noisier than a cell) in the likelihood field, samples at the mode and in the beam model
+        proposal_samples: int = -1  # with proposal_fit "samples": poses sampled about the matched one; -1: 20 where the new pose is drawn from the Gaussian they fit, 10 where they only weigh the matched pose (proposal_draw mode)
         proposal_draw: str = "auto"  # "gaussian": draw the new pose from the fitted Gaussian; "mode": keep the matched pose (GMapping); "auto": mode for a sensor precise to under a cell
         proposal_sigma: tuple = (0.0, 0.0, 0.01)  # x, y (m; 0: half a cell), theta (rad)
         linear_update: float = -1.0  # m of travel between updates; -1: 0.5 on recorded data, 0 (every frame) in simulation
@@ -177,6 +179,8 @@ class GridFastSLAM(Estimator):
                 raise ValueError("resample_threshold must be in [0, 1]")
             if self.no_return not in ("free", "skip"):
                 raise ValueError(f"no_return must be 'free' or 'skip', got {self.no_return!r}")
+            if self.proposal_fit not in ("auto", "laplace", "samples"):
+                raise ValueError(f"proposal_fit must be 'auto', 'laplace' or 'samples', got {self.proposal_fit!r}")
             if self.proposal_draw not in ("auto", "gaussian", "mode"):
                 raise ValueError(f"proposal_draw must be 'auto', 'gaussian' or 'mode', got {self.proposal_draw!r}")
             if (self.proposal_samples < 1 and self.proposal_samples != -1) or self.max_beams < 1:
@@ -304,6 +308,18 @@ class GridFastSLAM(Estimator):
         ps[:2] = np.where(ps[:2] > 0, ps[:2], 0.5 * res)
         ps[2] = ps[2] if ps[2] > 0 else 0.01
         self.prop_sigma = ps
+        # the Laplace proposal reads the matcher's last stencil: its steps are the last level's.
+        # Where the new pose is drawn (a noisy sensor) it replaced 20 samples: the paper's sensor,
+        # scene_1-3 x seeds 0-4, 30 particles, mean ATE 0.54 / 3.39 / 1.22 -> 0.41 / 0.87 / 0.56 m
+        # for a third less CPU. At the mode (a precise sensor) the samples only weigh the matched
+        # pose, and the Laplace weight was no better: Intel / ACES seeds 0-5, 0.0310 / 0.0465 m
+        # with the samples, 0.0318 / 0.0468 m with it, for a sixth less CPU (docs/reproducibility.md).
+        # The beam model's ray-cast ranges move in whole cells, so its stencil's differences
+        # measure cell edges, not curvature: it keeps the samples
+        auto = not self.at_mode and c.model == "field"
+        self.track = 1.0 if (c.proposal_fit == "laplace" or (c.proposal_fit == "auto" and auto)) else 0.0
+        last = 0.5 ** (max(1, c.match_levels) - 1)
+        self.stencil_steps = np.array([c.match_step_xy * last, c.match_step_xy * last, c.match_step_theta * last])
         x0, y0, x1, y1 = spec.bounds
         eps = 1e-6
         self.lo = np.array([x0 + eps, y0 + eps, -math.pi])
@@ -450,11 +466,19 @@ class GridFastSLAM(Estimator):
         out[:, 1] = np.clip(out[:, 1], self.lo[1], self.hi[1])
         level_old = self.level_mp.copy()
         level_old[:, sc.OLDEST] = oldest
+        stencil, known = self._stencil_arrays(len(out))
         m, _, frac = sc.scan_match(pool, table, np.ascontiguousarray(out), ranges, self.ca, self.sa, self.bidx,
                                    self.coarse_bidx, level_old, c.match_step_xy, c.match_step_theta, c.match_levels,
                                    c.match_iterations, self.lo, self.hi, prev, o0, o1, self.alphas, self.match_prior,
-                                   self.loop_off, 0, 1.0, 1.0)
-        return m, frac
+                                   self.loop_off, 0, 1.0, 1.0, self.track, stencil, known)
+        # the stencil was scored against the old cells only: the proposal scores its pose in the whole map
+        known[:] = 0.0
+        return m, frac, stencil, known
+
+    def _stencil_arrays(self, n):
+        """(stencil, known) for ``scan_match``: (n, 7) with the Laplace proposal, else one dummy row."""
+        rows = n if self.track else 1
+        return np.zeros((rows, 7)), np.zeros((rows, 7))
 
     # ------------------------------------------------------------------ step
     def step(self, frame: Frame) -> np.ndarray:
@@ -515,15 +539,17 @@ class GridFastSLAM(Estimator):
             oldest = self.travel - self.loop_age
             self.loop_mp[sc.WIN] = self.loop_window if oldest > 0 else 0
             self.loop_mp[sc.OLDEST] = oldest
+            stencil, known = self._stencil_arrays(N)
             matched, _, frac = sc.scan_match(maps.pool, maps.table, moved, ranges, self.ca, self.sa, self.bidx,
                                              self.coarse_bidx, self.level_mp,
                                              c.match_step_xy, c.match_step_theta, c.match_levels, c.match_iterations,
                                              self.lo, self.hi, prev, o0, o1, self.alphas, self.match_prior,
-                                             self.loop_mp, c.loop_iterations, c.loop_min_fraction, c.loop_ratio)
+                                             self.loop_mp, c.loop_iterations, c.loop_min_fraction, c.loop_ratio,
+                                             self.track, stencil, known)
             if self.loop_reach > 0 and oldest > 0:
                 closed = self._loop_search(matched, ranges, oldest, prev, o0, o1)
                 if closed is not None:
-                    matched, frac = closed
+                    matched, frac, stencil, known = closed
                     diag["loop_closed"] = True
             ok = frac >= c.match_min_fraction
             if self.blind_ratio > 0 and not diag.get("loop_closed"):
@@ -534,15 +560,25 @@ class GridFastSLAM(Estimator):
                 H, _ = dg.scan_information(ranges, self.ca, self.sa, self.bidx, self.mp[sc.MAXR], self.min_range,
                                            BLIND_HALF, BLIND_GATE, self.blind_sigma)
                 fused, mu = dg.blind_fuse(matched, pred, H, o0, o1, self.alphas, self.blind_ratio, self.lo, self.hi)
-                matched = np.where(ok[:, None], fused, matched)
+                fused = np.where(ok[:, None], fused, matched)
+                if self.track:  # a pose the fusion moved has no stencil yet
+                    known[(fused != matched).any(axis=1)] = 0.0
+                matched = fused
                 diag["blind"] = float(np.mean(mu < self.blind_ratio))
         else:
             matched, ok = moved, np.zeros(N, dtype=np.bool_)
-        z_samp = rng.standard_normal((N, self.proposal_samples, 3))
-        z_new = rng.standard_normal((N, 3))
-        new, dlogw, _ = sc.gaussian_proposal(maps.pool, maps.table, prev, matched, ok, moved, z_samp, z_new,
-                                             self.prop_sigma, ranges, self.ca, self.sa, self.bidx, self.mp,
-                                             o0, o1, self.alphas, self.lo, self.hi, self.at_mode)
+            stencil, known = self._stencil_arrays(N)
+        if self.track:
+            z_new = rng.standard_normal((N, 3))
+            new, dlogw, _ = sc.laplace_proposal(maps.pool, maps.table, prev, matched, ok, moved, stencil, known,
+                                                self.stencil_steps, z_new, ranges, self.ca, self.sa, self.bidx,
+                                                self.mp, o0, o1, self.alphas, self.lo, self.hi, self.at_mode)
+        else:
+            z_samp = rng.standard_normal((N, self.proposal_samples, 3))
+            z_new = rng.standard_normal((N, 3))
+            new, dlogw, _ = sc.gaussian_proposal(maps.pool, maps.table, prev, matched, ok, moved, z_samp, z_new,
+                                                 self.prop_sigma, ranges, self.ca, self.sa, self.bidx, self.mp,
+                                                 o0, o1, self.alphas, self.lo, self.hi, self.at_mode)
         self.logw += self.weight_gain * dlogw
         wu = weigh_and_resample(self.logw, c.resample_threshold, rng)
         w, ess = wu.w, wu.ess

@@ -244,17 +244,25 @@ def _clamp_pose(x, y, lo, hi):
 
 @njit(cache=True)
 def _climb(pool, table, p, bx, by, bt, bl, bm, bv, ranges, ca, sa, use, mp, sxy, sth, max_iter, lo, hi,
-           ll_gain, prev_p, pose, rot1, trans, rot2, s_r1, s_t, s_r2):
+           ll_gain, prev_p, pose, rot1, trans, rot2, s_r1, s_t, s_r2, track, stencil, known, tmp):
     """Up to ``max_iter`` hill-climbing moves of +-sxy in x, y or +-sth in theta from (bx, by, bt),
     whose score is ``bl`` (``bm`` of ``bv`` beams matched), each to the best of the six neighbours
     while it scores higher. The score is the sum of the beams' likelihoods, or with ``ll_gain`` > 0
-    ``ll_gain`` x log-likelihood + log p(pose | prev_p, odometry). Returns the pose and its score."""
+    ``ll_gain`` x log-likelihood + log p(pose | prev_p, odometry). Returns the pose and its score.
+
+    With ``track`` (1.0) the climb keeps the log-likelihoods of the returned pose's six neighbours
+    that it has scored: ``stencil[mv]`` for the pose moved by move ``mv`` (0 / 1: +- sxy in x, 2 / 3:
+    in y, 4 / 5: +- sth in theta), ``known[mv]`` 1.0 where that is set; ``stencil[6]`` (given, and
+    kept up to date) is the log-likelihood of the pose itself. ``tmp`` (6,) is work space."""
     use_prior = ll_gain > 0
+    want = 1.0 if (use_prior or track != 0.0) else 0.0
     back = -1  # the move undoing the last accepted one: it returns to a pose that scored less
     for _it in range(max_iter):
         improved = False
         cx, cy, ct = bx, by, bt
         took = -1
+        best_mv = -1
+        clamped = 0  # bit mv: move mv was clamped to the map (its pose is not the stencil's)
         for mv in range(6):
             if mv == back:
                 continue
@@ -272,7 +280,10 @@ def _climb(pool, table, p, bx, by, bt, bl, bm, bv, ranges, ca, sa, use, mp, sxy,
             else:
                 t = _wrap(t - sth)
             xc, yc = _clamp_pose(x, y, lo, hi)
-            a_, l, m, v = score_one(pool, table, p, xc, yc, t, ranges, ca, sa, use, mp, 1.0 if use_prior else 0.0)
+            a_, l, m, v = score_one(pool, table, p, xc, yc, t, ranges, ca, sa, use, mp, want)
+            tmp[mv] = a_
+            if xc != x or yc != y:
+                clamped |= 1 << mv
             if use_prior:
                 pose[0] = xc
                 pose[1] = yc
@@ -282,7 +293,21 @@ def _climb(pool, table, p, bx, by, bt, bl, bm, bv, ranges, ca, sa, use, mp, sxy,
                 bl, bm, bv = l, m, v
                 bx, by, bt = xc, yc, t
                 improved = True
+                best_mv = mv
                 took = mv if (xc == x and yc == y) else -2  # a clamped move is not undone
+        if track != 0.0:
+            if improved:  # the new pose's neighbours are unknown but the one back to the old pose
+                centre = stencil[6]
+                stencil[6] = tmp[best_mv]
+                known[:] = 0.0
+                if took >= 0:
+                    stencil[took ^ 1] = centre
+                    known[took ^ 1] = 1.0
+            else:  # a clamped neighbour is not the stencil's: left unknown
+                for mv in range(6):
+                    if mv != back and not (clamped >> mv) & 1:
+                        stencil[mv] = tmp[mv]
+                        known[mv] = 1.0
         if not improved:
             break
         back = took ^ 1 if took >= 0 else -1  # 0 <-> 1, 2 <-> 3, 4 <-> 5
@@ -291,32 +316,42 @@ def _climb(pool, table, p, bx, by, bt, bl, bm, bv, ranges, ca, sa, use, mp, sxy,
 
 @njit(cache=True)
 def _levels(pool, table, p, bx, by, bt, ranges, ca, sa, bidx, coarse_bidx, level_mp, step_xy, step_th, levels,
-            max_iter, lo, hi, ll_gain, prev_p, pose, rot1, trans, rot2, s_r1, s_t, s_r2):
-    """The matcher's levels from (bx, by, bt): a climb per level, the steps halved after each."""
+            max_iter, lo, hi, ll_gain, prev_p, pose, rot1, trans, rot2, s_r1, s_t, s_r2, track, stencil, known, tmp):
+    """The matcher's levels from (bx, by, bt): a climb per level, the steps halved after each. With
+    ``track`` the last level's climb keeps its stencil (``_climb``)."""
     use_prior = ll_gain > 0
     sxy = step_xy
     sth = step_th
     bl, bm, bv = -np.inf, 0, 0
+    known[:] = 0.0
     for lvl in range(levels):
-        use = bidx if lvl == levels - 1 else coarse_bidx
+        last = lvl == levels - 1
+        use = bidx if last else coarse_bidx
         mp = level_mp[lvl]
-        if lvl == 0 or lvl == levels - 1 or level_mp[lvl, WIN] != level_mp[lvl - 1, WIN]:
-            a_, bl, bm, bv = score_one(pool, table, p, bx, by, bt, ranges, ca, sa, use, mp, 1.0 if use_prior else 0.0)
+        tr = track if last else 0.0
+        if lvl == 0 or last or level_mp[lvl, WIN] != level_mp[lvl - 1, WIN]:
+            want = 1.0 if (use_prior or tr != 0.0) else 0.0
+            a_, bl, bm, bv = score_one(pool, table, p, bx, by, bt, ranges, ca, sa, use, mp, want)
+            stencil[6] = a_
             if use_prior:
                 pose[0] = bx
                 pose[1] = by
                 pose[2] = bt
                 bl = ll_gain * a_ + log_motion_density(prev_p, pose, rot1, trans, rot2, s_r1, s_t, s_r2)
         bx, by, bt, bl, bm, bv = _climb(pool, table, p, bx, by, bt, bl, bm, bv, ranges, ca, sa, use, mp, sxy, sth,
-                                        max_iter, lo, hi, ll_gain, prev_p, pose, rot1, trans, rot2, s_r1, s_t, s_r2)
+                                        max_iter, lo, hi, ll_gain, prev_p, pose, rot1, trans, rot2, s_r1, s_t, s_r2,
+                                        tr, stencil, known, tmp)
         sxy *= 0.5
         sth *= 0.5
+    if track != 0.0:
+        known[6] = 1.0
     return bx, by, bt, bl, bm, bv
 
 
 @njit(cache=True, parallel=PARALLEL)
 def scan_match(pool, table, start, ranges, ca, sa, bidx, coarse_bidx, level_mp, step_xy, step_th, levels, max_iter,
-               lo, hi, prev, o0, o1, alphas, ll_gain, loop_mp, loop_iter, loop_min_frac, loop_ratio):
+               lo, hi, prev, o0, o1, alphas, ll_gain, loop_mp, loop_iter, loop_min_frac, loop_ratio, track, stencil,
+               known):
     """Hill-climbing scan matcher (as GMapping's): from each start pose (N, 3) try +-step in x, y
     and theta in particle p's own map, keep the best, halve the steps ``levels`` times. With
     ``ll_gain`` 0 the score is GMapping's: the sum of the beams' likelihoods. With ``ll_gain`` > 0 it
@@ -337,6 +372,10 @@ def scan_match(pool, table, start, ranges, ca, sa, bidx, coarse_bidx, level_mp, 
     back to a place it mapped before, further off than the narrow levels reach, snaps to it; one
     that tracks the old map already keeps its match.
 
+    With ``track`` (1.0) the last level's log-likelihoods about each matched pose are written into
+    ``stencil`` (N, 7) and ``known`` (N, 7) (``_climb``: the proposal's stencil, ``laplace_proposal``);
+    with 0.0 they are not touched (and may be of any number of rows).
+
     Returns (matched poses (N, 3), score (N,), matched-beam fraction (N,))."""
     N = start.shape[0]
     out = np.empty_like(start)
@@ -350,26 +389,38 @@ def scan_match(pool, table, start, ranges, ca, sa, bidx, coarse_bidx, level_mp, 
     loop = loop_mp[WIN] > 0 and loop_iter > 0
     fine_old = level_mp[levels - 1].copy()  # the measurement model, old cells only
     fine_old[OLDEST] = loop_mp[OLDEST]
+    # work rows per particle (allocating inside the parallel loop would serialise it): the plain
+    # match's stencil, the loop hypothesis's, and the climb's scratch
+    work = np.zeros((N, 4, 7))
     for p in prange(N):
         pose = np.empty(3)
+        st_a, kn_a, st_b, kn_b = work[p, 0], work[p, 1], work[p, 2], work[p, 3]
+        tmp = st_b[:6]  # scratch for the plain match (st_b is only used after it)
         sx, sy, st = start[p, 0], start[p, 1], start[p, 2]
         bx, by, bt, bl, bm, bv = _levels(pool, table, p, sx, sy, st, ranges, ca, sa, bidx, coarse_bidx, level_mp,
                                          step_xy, step_th, levels, max_iter, lo, hi, ll_gain, prev[p], pose,
-                                         rot1, trans, rot2, s_r1, s_t, s_r2)
+                                         rot1, trans, rot2, s_r1, s_t, s_r2, track, st_a, kn_a, tmp)
         if loop:
             _, l0, m0, v0 = score_one(pool, table, p, sx, sy, st, ranges, ca, sa, coarse_bidx, loop_mp, 0.0)
             if m0 > 0:
                 lx, ly, lt, _, m1, v1 = _climb(pool, table, p, sx, sy, st, l0, m0, v0, ranges, ca, sa, coarse_bidx,
                                                loop_mp, step_xy, step_th, loop_iter, lo, hi, 0.0, prev[p], pose,
-                                               rot1, trans, rot2, s_r1, s_t, s_r2)
+                                               rot1, trans, rot2, s_r1, s_t, s_r2, 0.0, st_b, kn_b, tmp)
                 if v1 > 0 and m1 >= loop_min_frac * v1:
+                    tmp2 = np.empty(6)
                     cx, cy, ct, cl, cm, cv = _levels(pool, table, p, lx, ly, lt, ranges, ca, sa, bidx, coarse_bidx,
                                                      level_mp, step_xy, step_th, levels, max_iter, lo, hi, ll_gain,
-                                                     prev[p], pose, rot1, trans, rot2, s_r1, s_t, s_r2)
+                                                     prev[p], pose, rot1, trans, rot2, s_r1, s_t, s_r2, track,
+                                                     st_b, kn_b, tmp2)
                     _, old_b, mb, _ = score_one(pool, table, p, bx, by, bt, ranges, ca, sa, bidx, fine_old, 0.0)
                     _, old_c, mc, vc = score_one(pool, table, p, cx, cy, ct, ranges, ca, sa, bidx, fine_old, 0.0)
                     if old_c > old_b and mc >= loop_min_frac * vc and loop_ratio * mb < mc:
                         bx, by, bt, bl, bm, bv = cx, cy, ct, cl, cm, cv
+                        st_a[:] = st_b
+                        kn_a[:] = kn_b
+        if track != 0.0:
+            stencil[p, :] = st_a
+            known[p, :] = kn_a
         out[p, 0] = bx
         out[p, 1] = by
         out[p, 2] = bt
@@ -517,4 +568,119 @@ def gaussian_proposal(pool, table, prev, matched, ok, fallback, z_samp, z_new, p
             acc += np.exp(lw[k] - mw)
         logw[p] = mw + np.log(acc / K)
         spread[p] = cov[0, 0] + cov[1, 1]
+    return out, logw, spread
+
+
+@njit(cache=True, parallel=PARALLEL)
+def laplace_proposal(pool, table, prev, matched, ok, fallback, stencil, known, h, z_new, ranges, ca, sa, bidx, mp,
+                     o0, o1, alphas, lo, hi, at_mode):
+    """The FastSLAM 2.0 proposal by Laplace's method, from the scan matcher's own last evaluations.
+
+    For particle p with ``ok[p]``, f(s) = gain x log p(z | s) + log p(s | prev[p], u) is read on the
+    axis stencil about the matched pose m: m and m +- ``h`` along x, y and theta (the matcher's last
+    steps). ``stencil[p]`` / ``known[p]`` hold the log-likelihoods the matcher scored there (its last
+    level's climb ends by scoring them: ``scan_match``'s ``track``); the missing ones are scored here.
+    Per axis, the second difference gives the curvature k (at least the motion prior's own, so an
+    axis the scan says nothing about is bounded by the prior) and the central difference the slope
+    g: the proposal is the Gaussian of mean m + g / k (its shift at most one step) and variance
+    1 / k per axis, and the importance weight is its integral, the Laplace estimate of
+    p(z | x_{t-1}, u) = int p(z | s) p(s | x_{t-1}, u) ds. With ``at_mode`` the particle keeps m
+    (GMapping; as ``gaussian_proposal``) and the Gaussian only weighs it; otherwise the new pose is
+    drawn from it with ``z_new[p]``. Without a match (``ok[p]`` false) the pose is ``fallback[p]``
+    (the motion-model or optimiser's sample) and the weight its measurement likelihood, as in
+    ``gaussian_proposal``.
+
+    Returns (new poses (N, 3), log weight increment (N,), the proposal's x + y variance (N,))."""
+    N = prev.shape[0]
+    gain = mp[GAIN]
+    rot1, trans, rot2 = decompose(o0, o1)
+    s_r1, s_t, s_r2 = motion_stds(rot1, trans, rot2, alphas)
+    out = np.empty_like(prev)
+    logw = np.empty(N)
+    spread = np.zeros(N)
+    work = np.empty((N, 3, 3))  # per particle: a pose, the shift and the variance per axis
+    for p in prange(N):
+        if not ok[p]:
+            x, y, t = fallback[p, 0], fallback[p, 1], fallback[p, 2]
+            l, _, _, _ = score_one(pool, table, p, x, y, t, ranges, ca, sa, bidx, mp, 1.0)
+            out[p, 0] = x
+            out[p, 1] = y
+            out[p, 2] = t
+            logw[p] = gain * l
+            continue
+        pose = work[p, 0]
+        shift = work[p, 1]
+        var = work[p, 2]
+        x0, y0, t0 = matched[p, 0], matched[p, 1], matched[p, 2]
+        if known[p, 6] != 0.0:
+            l0 = stencil[p, 6]
+        else:
+            l0, _, _, _ = score_one(pool, table, p, x0, y0, t0, ranges, ca, sa, bidx, mp, 1.0)
+        pose[0] = x0
+        pose[1] = y0
+        pose[2] = t0
+        m0 = log_motion_density(prev[p], pose, rot1, trans, rot2, s_r1, s_t, s_r2)
+        f0 = gain * l0 + m0
+        acc = f0
+        for a in range(3):
+            fp = 0.0
+            fm = 0.0
+            mpl = 0.0
+            mmi = 0.0
+            for sgn in range(2):
+                mv = 2 * a + sgn  # the matcher's move: 0 / 1 +-x, 2 / 3 +-y, 4 / 5 +-theta
+                x, y, t = x0, y0, t0
+                if mv == 0:
+                    x += h[0]
+                elif mv == 1:
+                    x -= h[0]
+                elif mv == 2:
+                    y += h[1]
+                elif mv == 3:
+                    y -= h[1]
+                elif mv == 4:
+                    t = _wrap(t + h[2])
+                else:
+                    t = _wrap(t - h[2])
+                xc, yc = _clamp_pose(x, y, lo, hi)
+                if known[p, mv] != 0.0:
+                    l = stencil[p, mv]
+                else:
+                    l, _, _, _ = score_one(pool, table, p, xc, yc, t, ranges, ca, sa, bidx, mp, 1.0)
+                pose[0] = xc
+                pose[1] = yc
+                pose[2] = t
+                lm = log_motion_density(prev[p], pose, rot1, trans, rot2, s_r1, s_t, s_r2)
+                if sgn == 0:
+                    fp = gain * l + lm
+                    mpl = lm
+                else:
+                    fm = gain * l + lm
+                    mmi = lm
+            hh = h[a]
+            k_prior = -(mpl - 2.0 * m0 + mmi) / (hh * hh)
+            k = -(fp - 2.0 * f0 + fm) / (hh * hh)
+            if not k > k_prior:  # (also where a value is not finite)
+                k = k_prior
+            if not k > 1e-9:
+                k = 1e-9
+            g = (fp - fm) / (2.0 * hh)
+            if g != g:
+                g = 0.0
+            s = min(max(g / k, -hh), hh)
+            acc += g * s - 0.5 * k * s * s + 0.5 * np.log(2.0 * np.pi / k)
+            shift[a] = s
+            var[a] = 1.0 / k
+        logw[p] = acc
+        spread[p] = var[0] + var[1]
+        if at_mode:
+            out[p, 0] = x0
+            out[p, 1] = y0
+            out[p, 2] = t0
+        else:
+            nx, ny = _clamp_pose(x0 + shift[0] + np.sqrt(var[0]) * z_new[p, 0],
+                                 y0 + shift[1] + np.sqrt(var[1]) * z_new[p, 1], lo, hi)
+            out[p, 0] = nx
+            out[p, 1] = ny
+            out[p, 2] = _wrap(t0 + shift[2] + np.sqrt(var[2]) * z_new[p, 2])
     return out, logw, spread

@@ -75,12 +75,15 @@ def warm_up(specs=None, announce: bool = False):
                 kw = dict(params)
                 if any(f.name == "particles" for f in entry.config_fields()):
                     kw["particles"] = 4
-                est = ESTIMATORS.create(name, **kw)
-                est.reset(ds.setup(), np.random.default_rng(0))
-                for f in ds.frames():
-                    est.step(f)
-                est.finish()
-                est.map()
+                for extra in ({},) + tuple(entry.cls.warm_params):
+                    if any(k in kw for k in extra):
+                        continue  # the run's own choice
+                    est = ESTIMATORS.create(name, **kw, **extra)
+                    est.reset(ds.setup(), np.random.default_rng(0))
+                    for f in ds.frames():
+                        est.step(f)
+                    est.finish()
+                    est.map()
             except Exception as e:  # noqa: BLE001 - a warm-up never stops a benchmark
                 warn(label, e)
     finally:

@@ -258,7 +258,7 @@ def test_the_matcher_seeks_the_likelihood_mode_or_with_a_prior_the_proposal_mode
         m, _, frac = sc.scan_match(maps.pool, maps.table, start, ranges, np.cos(angles), np.sin(angles), bidx, bidx,
                                    level_mp, 0.1, 0.05, 4, 5, np.array([0.0, 0.0, -math.pi]),
                                    np.array([5.1, 4.4, math.pi]), prev, o0, o1, alphas, gain,
-                                   np.zeros(sc.N_PARAMS), 0, 0.5, 4.0)
+                                   np.zeros(sc.N_PARAMS), 0, 0.5, 4.0, 0.0, np.zeros((1, 7)), np.zeros((1, 7)))
         assert frac[0] == 1.0
         assert abs(m[0, 1] - y_true) < 0.01  # the walls fix y
         out[gain] = m[0]
@@ -323,7 +323,7 @@ def test_the_loop_hypothesis_snaps_a_drifted_particle_back_to_its_old_map():
         mp[sc.WIN] = 12 if loop else 0
         m, _, _ = sc.scan_match(maps.pool, maps.table, start[None], ranges, ca, sa, bidx, bidx[::3], level_mp,
                                 0.1, 0.05, 4, 5, lo, hi, np.zeros((1, 3)), np.zeros(3), np.zeros(3), np.zeros(4),
-                                0.0, mp, 10, 0.5, ratio)
+                                0.0, mp, 10, 0.5, ratio, 0.0, np.zeros((1, 7)), np.zeros((1, 7)))
         return m[0]
 
     drifted = true + drift + [0.0, 0.03, 0.01]
