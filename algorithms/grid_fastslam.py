@@ -310,10 +310,9 @@ class GridFastSLAM(Estimator):
         self.prop_sigma = ps
         # the Laplace proposal reads the matcher's last stencil: its steps are the last level's.
         # Where the new pose is drawn (a noisy sensor) it replaced 20 samples: the paper's sensor,
-        # scene_1-3 x seeds 0-4, 30 particles, mean ATE 0.54 / 3.39 / 1.22 -> 0.41 / 0.87 / 0.56 m
-        # for a third less CPU. At the mode (a precise sensor) the samples only weigh the matched
-        # pose, and the Laplace weight was no better: Intel / ACES seeds 0-5, 0.0310 / 0.0465 m
-        # with the samples, 0.0318 / 0.0468 m with it, for a sixth less CPU (docs/reproducibility.md).
+        # scene_1-3 x seeds 0-4, 30 particles, mean ATE 0.54 / 3.39 / 1.22 -> 0.32 / 0.93 / 0.39 m
+        # for 29 % less CPU. At the mode (a precise sensor) the samples only weigh the matched pose,
+        # and the Laplace weight was no better on Intel and ACES (docs/reproducibility.md).
         # The beam model's ray-cast ranges move in whole cells, so its stencil's differences
         # measure cell edges, not curvature: it keeps the samples
         auto = not self.at_mode and c.model == "field"

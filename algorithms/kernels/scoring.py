@@ -581,10 +581,15 @@ def laplace_proposal(pool, table, prev, matched, ok, fallback, stencil, known, h
     steps). ``stencil[p]`` / ``known[p]`` hold the log-likelihoods the matcher scored there (its last
     level's climb ends by scoring them: ``scan_match``'s ``track``); the missing ones are scored here.
     Per axis, the second difference gives the curvature k (at least the motion prior's own, so an
-    axis the scan says nothing about is bounded by the prior) and the central difference the slope
-    g: the proposal is the Gaussian of mean m + g / k (its shift at most one step) and variance
-    1 / k per axis, and the importance weight is its integral, the Laplace estimate of
-    p(z | x_{t-1}, u) = int p(z | s) p(s | x_{t-1}, u) ds. With ``at_mode`` the particle keeps m
+    axis the scan says nothing about is bounded by the prior): the proposal is the Gaussian of mean
+    m and variance 1 / k per axis, and the importance weight its integral, the Laplace estimate
+    exp(f(m)) prod sqrt(2 pi / k) of p(z | x_{t-1}, u) = int p(z | s) p(s | x_{t-1}, u) ds. It is
+    centred on the match, not shifted by a Newton step: over a stencil of a fraction of a cell the
+    slope of a likelihood field measures the field's roughness, and a shift by it (even clipped to
+    one step) sent the paper's sensor's PSO runs astray in scene_2's corridor. Only ``at_mode``
+    (where the matcher seeks the likelihood's mode, without the prior) does the weight take the
+    slope, as the integral of the parabola about a point off its top (a shift of at most one step):
+    without it Intel seed 4 lost its way. With ``at_mode`` the particle keeps m
     (GMapping; as ``gaussian_proposal``) and the Gaussian only weighs it; otherwise the new pose is
     drawn from it with ``z_new[p]``. Without a match (``ok[p]`` false) the pose is ``fallback[p]``
     (the motion-model or optimiser's sample) and the weight its measurement likelihood, as in
@@ -598,7 +603,7 @@ def laplace_proposal(pool, table, prev, matched, ok, fallback, stencil, known, h
     out = np.empty_like(prev)
     logw = np.empty(N)
     spread = np.zeros(N)
-    work = np.empty((N, 3, 3))  # per particle: a pose, the shift and the variance per axis
+    work = np.empty((N, 2, 3))  # per particle: a pose and the variance per axis
     for p in prange(N):
         if not ok[p]:
             x, y, t = fallback[p, 0], fallback[p, 1], fallback[p, 2]
@@ -609,8 +614,7 @@ def laplace_proposal(pool, table, prev, matched, ok, fallback, stencil, known, h
             logw[p] = gain * l
             continue
         pose = work[p, 0]
-        shift = work[p, 1]
-        var = work[p, 2]
+        var = work[p, 1]
         x0, y0, t0 = matched[p, 0], matched[p, 1], matched[p, 2]
         if known[p, 6] != 0.0:
             l0 = stencil[p, 6]
@@ -664,12 +668,16 @@ def laplace_proposal(pool, table, prev, matched, ok, fallback, stencil, known, h
                 k = k_prior
             if not k > 1e-9:
                 k = 1e-9
-            g = (fp - fm) / (2.0 * hh)
-            if g != g:
-                g = 0.0
-            s = min(max(g / k, -hh), hh)
-            acc += g * s - 0.5 * k * s * s + 0.5 * np.log(2.0 * np.pi / k)
-            shift[a] = s
+            if at_mode:
+                # the match is the likelihood's mode, off the posterior's by the prior's pull: the
+                # integral about it takes the slope (a shift of at most one step)
+                g = (fp - fm) / (2.0 * hh)
+                if g != g:
+                    g = 0.0
+                s = min(max(g / k, -hh), hh)
+                acc += g * s - 0.5 * k * s * s + 0.5 * np.log(2.0 * np.pi / k)
+            else:
+                acc += 0.5 * np.log(2.0 * np.pi / k)
             var[a] = 1.0 / k
         logw[p] = acc
         spread[p] = var[0] + var[1]
@@ -678,9 +686,8 @@ def laplace_proposal(pool, table, prev, matched, ok, fallback, stencil, known, h
             out[p, 1] = y0
             out[p, 2] = t0
         else:
-            nx, ny = _clamp_pose(x0 + shift[0] + np.sqrt(var[0]) * z_new[p, 0],
-                                 y0 + shift[1] + np.sqrt(var[1]) * z_new[p, 1], lo, hi)
+            nx, ny = _clamp_pose(x0 + np.sqrt(var[0]) * z_new[p, 0], y0 + np.sqrt(var[1]) * z_new[p, 1], lo, hi)
             out[p, 0] = nx
             out[p, 1] = ny
-            out[p, 2] = _wrap(t0 + shift[2] + np.sqrt(var[2]) * z_new[p, 2])
+            out[p, 2] = _wrap(t0 + np.sqrt(var[2]) * z_new[p, 2])
     return out, logw, spread

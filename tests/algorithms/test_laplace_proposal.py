@@ -45,7 +45,7 @@ def _room(N=4, sigma=0.15):
     return maps, ranges, ca, sa, bidx, mp, pose
 
 
-def _match(maps, ranges, ca, sa, bidx, mp, start, prev, track):
+def _match(maps, ranges, ca, sa, bidx, mp, start, prev, track, ll_gain=0.0):
     from algorithms.kernels import scoring as sc
 
     N = len(start)
@@ -54,7 +54,7 @@ def _match(maps, ranges, ca, sa, bidx, mp, start, prev, track):
     lo, hi = np.array([0.0, 0.0, -math.pi]), np.array([5.0, 6.0, math.pi])
     m, _, frac = sc.scan_match(maps.pool, maps.table, start, ranges, ca, sa, bidx, bidx[::3].copy(), level_mp, 0.1,
                                0.05, 4, 5, lo, hi, prev, np.zeros(3), np.array([0.3, 0.0, 0.0]),
-                               np.array([0.05, 0.05, 0.05, 0.05]), 0.0, np.zeros(sc.N_PARAMS), 0, 0.5, 4.0, track,
+                               np.array([0.05, 0.05, 0.05, 0.05]), ll_gain, np.zeros(sc.N_PARAMS), 0, 0.5, 4.0, track,
                                stencil, known)
     return m, frac, stencil, known
 
@@ -84,27 +84,35 @@ def test_the_matchers_stencil_is_the_log_likelihood_about_its_match_and_tracking
         np.testing.assert_allclose(stencil[p, have], ll[have], rtol=1e-12, atol=1e-9)
 
 
-def test_the_laplace_weight_is_the_integral_that_many_samples_estimate():
-    """In a room (every direction constrained), the Laplace estimate of p(z | x_{t-1}, u) agrees
-    with the Monte Carlo one of 4000 samples to within a fraction of a nat, and its Gaussian's mean
-    with the samples' weighted mean to a few millimetres."""
+@pytest.mark.parametrize("ll_gain, at_mode", [(0.5, False), (0.0, True)], ids=["drawn", "at-mode"])
+def test_the_laplace_weight_is_the_integral_that_many_samples_estimate(ll_gain, at_mode):
+    """In a room (every direction constrained), at the matcher's poses, the Laplace estimate of p(z | x_{t-1}, u) agrees
+    with the Monte Carlo one of 4000 samples to within a fraction of a nat, the particles' weights
+    differ as the samples' do, and a draw is centred on the matched pose with the Gaussian's spread."""
     from algorithms.kernels import scoring as sc
 
     N = 3
     maps, ranges, ca, sa, bidx, mp, pose = _room(N=N)
-    matched = np.repeat(pose[None], N, 0) + [[0.0, 0.0, 0.0], [0.01, -0.01, 0.004], [-0.008, 0.006, -0.003]]
-    prev = matched - [0.3, 0.0, 0.0]
+    start = np.repeat(pose[None], N, 0) + [[0.0, 0.0, 0.0], [0.04, -0.03, 0.02], [-0.03, 0.02, -0.015]]
+    prev = start - [0.3, 0.0, 0.0]
+    # each where the matcher puts it: at the mode of likelihood^0.5 x motion prior where the proposal
+    # is drawn, at the likelihood's own mode where the particle keeps its match (the weight then
+    # takes the slope toward the prior)
+    matched, _, stencil, known = _match(maps, ranges, ca, sa, bidx, mp, start, prev, 1.0, ll_gain=ll_gain)
     ok = np.ones(N, dtype=np.bool_)
     o0, o1, alphas = np.zeros(3), np.array([0.3, 0.0, 0.0]), np.array([0.05, 0.05, 0.05, 0.05])
     lo, hi = np.array([0.0, 0.0, -math.pi]), np.array([5.0, 6.0, math.pi])
     h = np.array([0.1, 0.1, 0.05]) / 8
     rng = np.random.default_rng(0)
-    _, w_lap, var = sc.laplace_proposal(maps.pool, maps.table, prev, matched, ok, matched, np.zeros((N, 7)),
+    _, w_lap, var = sc.laplace_proposal(maps.pool, maps.table, prev, matched, ok, matched, stencil, known, h,
+                                        np.zeros((N, 3)), ranges, ca, sa, bidx, mp, o0, o1, alphas, lo, hi, at_mode)
+    z_new = rng.standard_normal((N, 3))
+    drawn, _, _ = sc.laplace_proposal(maps.pool, maps.table, prev, matched, ok, matched, np.zeros((N, 7)),
+                                      np.zeros((N, 7)), h, z_new, ranges, ca, sa, bidx, mp, o0, o1, alphas, lo, hi,
+                                      False)
+    centred, _, _ = sc.laplace_proposal(maps.pool, maps.table, prev, matched, ok, matched, np.zeros((N, 7)),
                                         np.zeros((N, 7)), h, np.zeros((N, 3)), ranges, ca, sa, bidx, mp, o0, o1,
-                                        alphas, lo, hi, True)
-    mean_lap, _, _ = sc.laplace_proposal(maps.pool, maps.table, prev, matched, ok, matched, np.zeros((N, 7)),
-                                         np.zeros((N, 7)), h, np.zeros((N, 3)), ranges, ca, sa, bidx, mp, o0, o1,
-                                         alphas, lo, hi, False)
+                                        alphas, lo, hi, False)
     K = 4000
     z = rng.standard_normal((N, K, 3))
     mean_mc, w_mc, _ = sc.gaussian_proposal(maps.pool, maps.table, prev, matched, ok, matched, z, np.zeros((N, 3)),
@@ -113,8 +121,12 @@ def test_the_laplace_weight_is_the_integral_that_many_samples_estimate():
     np.testing.assert_allclose(w_lap, w_mc, atol=0.5)
     # the weights differ between particles as the samples say (the filter only uses their differences)
     np.testing.assert_allclose(w_lap - w_lap[0], w_mc - w_mc[0], atol=0.3)
-    np.testing.assert_allclose(mean_lap[:, :2], mean_mc[:, :2], atol=0.005)
+    np.testing.assert_array_equal(centred, matched)
     assert (var > 0).all() and (var < 0.03 ** 2).all()
+    step = drawn[:, :2] - matched[:, :2]
+    assert (np.abs(step) > 0).all() and (np.sum(step ** 2, axis=1) < 16 * var * np.sum(z_new[:, :2] ** 2, axis=1)).all()
+    if not at_mode:  # where the matcher has the prior, the samples' fit is about the match too
+        np.testing.assert_allclose(mean_mc[:, :2], matched[:, :2], atol=0.005)
 
 
 def test_a_failed_match_keeps_its_fallback_and_weighs_its_likelihood():
