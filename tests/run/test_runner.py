@@ -412,11 +412,13 @@ def test_the_warm_up_prepares_only_the_estimators_of_the_runs_and_says_when_it_c
     specs = [RunSpec("t", "t", "odometry", (), data, 0), RunSpec("t", "t", "fastslam-pso", (("particles", 30),), data, 0),
              RunSpec("t", "t", "fastslam-pso", (("particles", 60),), data, 1)]
     R.warm_up(specs, announce=True)
-    assert made == [("odometry", {}), ("fastslam-pso", {"particles": 4})]  # one per configuration, N left out
+    # one per configuration, N left out, and each of the estimator's warm_params besides its defaults
+    assert made == [("odometry", {}), ("fastslam-pso", {"particles": 4}),
+                    ("fastslam-pso", {"particles": 4, "proposal_fit": "laplace"})]
     err = capsys.readouterr().err
     assert "compiling the numba kernels of odometry, fastslam-pso" in err and "kernels ready in" in err
     R.warm_up(specs[1:], announce=True)  # already prepared in this process: nothing again
-    assert len(made) == 2 and capsys.readouterr().err == ""
+    assert len(made) == 3 and capsys.readouterr().err == ""
 
 
 def test_every_record_key_has_a_row_in_the_result_schema(tmp_path):
@@ -555,3 +557,21 @@ def test_finish_runs_once_after_the_last_step_and_its_time_is_mapping_time():
     np.testing.assert_allclose(moved["online"], still["online"])  # and after every step
     rec = moved["record"]
     assert rec["finish_s"] > 0 and rec["mapping_s"] >= rec["finish_s"]
+
+
+def test_the_warm_up_runs_no_warm_params_that_the_run_sets_itself(monkeypatch):
+    import bench.run.execution as R
+    from algorithms import ESTIMATORS
+    from bench.run.specs import DataSpec, RunSpec
+
+    made, real_create = [], ESTIMATORS.create
+
+    def create(name, **kw):
+        made.append((name, kw))
+        return real_create(name, **kw)
+
+    monkeypatch.setattr(R, "_WARM", set())
+    monkeypatch.setattr(ESTIMATORS, "create", create)
+    data = DataSpec("scene", "scene_1", "sparse", max_frames=5)
+    R.warm_up([RunSpec("t", "t", "fastslam", (("proposal_fit", "samples"),), data, 0)])
+    assert made == [("fastslam", {"proposal_fit": "samples", "particles": 4})]
