@@ -416,11 +416,13 @@ def scan_match(pool, table, start, ranges, ca, sa, bidx, coarse_bidx, level_mp, 
                     _, old_c, mc, vc = score_one(pool, table, p, cx, cy, ct, ranges, ca, sa, bidx, fine_old, 0.0)
                     if old_c > old_b and mc >= loop_min_frac * vc and loop_ratio * mb < mc:
                         bx, by, bt, bl, bm, bv = cx, cy, ct, cl, cm, cv
-                        st_a[:] = st_b
-                        kn_a[:] = kn_b
+                        for k in range(7):  # element loops: an array-to-array slice assignment costs seconds of compile
+                            st_a[k] = st_b[k]
+                            kn_a[k] = kn_b[k]
         if track != 0.0:
-            stencil[p, :] = st_a
-            known[p, :] = kn_a
+            for k in range(7):
+                stencil[p, k] = st_a[k]
+                known[p, k] = kn_a[k]
         out[p, 0] = bx
         out[p, 1] = by
         out[p, 2] = bt
