@@ -51,3 +51,17 @@ def test_a_cold_cache_is_filled_by_the_helper_and_a_warm_one_starts_nothing(tmp_
              "assert not p.cold() and p.start('fastslam') is None\n")
     r = subprocess.run([sys.executable, "-c", again], env=env, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
+
+
+def test_the_two_sides_share_the_kernels_out_and_the_matcher_goes_first():
+    """Every listed kernel is compiled by exactly one side; the helper starts with the matcher (it
+    compiles the likelihood every scoring kernel calls) and the caller ends with the sampled
+    proposal, which loads that likelihood from the cache instead of compiling it again."""
+    for family in ("fastslam", "fastslam-pso", "fastslam-de", "graph-slam"):
+        sigs = precompile.signatures(family)
+        helper = [k for k, _ in precompile._share(sigs, True)]
+        caller = [k for k, _ in precompile._share(sigs, False)]
+        assert sorted(helper + caller) == sorted(sigs) and not set(helper) & set(caller)
+        assert helper[0] == precompile.HELPER_FIRST
+        if "scoring.gaussian_proposal" in sigs:
+            assert caller[-1] == "scoring.gaussian_proposal"
