@@ -42,6 +42,11 @@ def clip_poses(p: np.ndarray, lo, hi) -> np.ndarray:
     return out
 
 
+def _bounds(lo, hi) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) as the float arrays the swarm kernels take (x and y bounds)."""
+    return np.array([lo[0], lo[1]], dtype=float), np.array([hi[0], hi[1]], dtype=float)
+
+
 def pose_diff(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a - b with the angle difference wrapped."""
     d = a - b
@@ -84,6 +89,8 @@ class PSO(PoseOptimiser):
                 raise ValueError("iterations must be >= 0")
 
     def optimise(self, poses, fitness, lo, hi, rng):
+        from .kernels.swarm import pso_keep_best, pso_step
+
         c = self.config
         x = clip_poses(poses, lo, hi)
         n = len(x)
@@ -93,30 +100,31 @@ class PSO(PoseOptimiser):
         pbest, pbest_f = x.copy(), f.copy()
         g = int(np.argmax(pbest_f))
         evals = n
+        lo_, hi_ = _bounds(lo, hi)
         for _ in range(c.iterations):
             r1 = rng.random((n, 3))
             r2 = rng.random((n, 3))
-            v = c.w * v + c.c1 * r1 * pose_diff(pbest, x) + c.c2 * r2 * pose_diff(pbest[g][None, :], x)
-            x = clip_poses(x + v, lo, hi)
-            f = np.asarray(fitness(x), float)
+            # v = w v + c1 r1 (pbest - x) + c2 r2 (pbest[g] - x); x = clip(x + v): numpy's arithmetic, fused
+            pso_step(x, v, pbest, g, r1, r2, float(c.w), float(c.c1), float(c.c2), lo_, hi_)
+            f = np.ascontiguousarray(fitness(x), dtype=float)
             evals += n
-            better = f > pbest_f
-            pbest[better] = x[better]
-            pbest_f[better] = f[better]
-            g = int(np.argmax(pbest_f))
+            g = int(pso_keep_best(x, f, pbest, pbest_f))
         return OptimiseResult(pbest, f0, pbest_f, evals)
 
 
 def _three_partners(n, idx, rng):
     """For each i, three distinct indices in [0, n) other than i (redraws only the clashing rows)."""
+    from .kernels.swarm import clashing_rows, skip_own_index
+
     r = rng.integers(0, n - 1, size=(n, 3))
-    bad = np.ones(n, dtype=bool)
     while True:
-        bad = (r[:, 0] == r[:, 1]) | (r[:, 0] == r[:, 2]) | (r[:, 1] == r[:, 2])
-        if not bad.any():
+        bad = clashing_rows(r)  # rows with a repeated index
+        k = int(np.count_nonzero(bad))
+        if k == 0:
             break
-        r[bad] = rng.integers(0, n - 1, size=(int(bad.sum()), 3))
-    return r + (r >= idx[:, None])
+        r[bad] = rng.integers(0, n - 1, size=(k, 3))
+    skip_own_index(r, idx)  # r + (r >= i): never i itself
+    return r
 
 
 @OPTIMISERS.register("de", "differential evolution DE/rand/1/bin with scale F and crossover CR; greedy selection")
@@ -138,24 +146,26 @@ class DifferentialEvolution(PoseOptimiser):
             raise ValueError(f"DE/rand/1 needs at least 4 poses in the swarm, got {n}")
 
     def optimise(self, poses, fitness, lo, hi, rng):
+        from .kernels.swarm import de_select, de_trial
+
         c = self.config
         x = clip_poses(poses, lo, hi)
         n = len(x)
         self.check(n)
-        f = np.asarray(fitness(x), float)
+        f = np.array(fitness(x), dtype=float)
         f0 = f.copy()
         evals = n
         idx = np.arange(n)
+        lo_, hi_ = _bounds(lo, hi)
+        trial = np.empty_like(x)
         for _ in range(c.iterations):
             # three distinct partners, all different from i
             r = _three_partners(n, idx, rng)
-            mutant = x[r[:, 0]] + c.F * pose_diff(x[r[:, 1]], x[r[:, 2]])
-            cross = rng.random((n, 3)) < c.CR
-            cross[idx, rng.integers(0, 3, size=n)] = True
-            trial = clip_poses(np.where(cross, mutant, x), lo, hi)
-            ft = np.asarray(fitness(trial), float)
+            u = rng.random((n, 3))
+            jrand = rng.integers(0, 3, size=n)  # the coordinate every trial takes from its mutant
+            # trial = clip(where(u < CR or jrand, x[r0] + F (x[r1] - x[r2]), x)): numpy's arithmetic, fused
+            de_trial(x, r, u, jrand, float(c.F), float(c.CR), lo_, hi_, trial)
+            ft = np.ascontiguousarray(fitness(trial), dtype=float)
             evals += n
-            better = ft >= f
-            x[better] = trial[better]
-            f[better] = ft[better]
+            de_select(x, f, trial, ft)  # a trial at least as fit replaces its member
         return OptimiseResult(x, f0, f, evals)

@@ -8,6 +8,7 @@ Modules:
 - ``loopsearch``: the correlative loop search over a particle's old cells.
 - ``motion``: the odometry motion model (sampling and density).
 - ``resample``: low-variance resampling.
+- ``swarm``: the PSO and DE iteration steps of the built-in pose optimisers.
 - ``landmarks``: per-particle landmark EKF updates (FastSLAM 1.0).
 
 Random numbers never come from numba's global generator: callers draw them from a seeded
@@ -74,4 +75,4 @@ def cache_keyed_on_sources(folder):
 
 
 with cache_keyed_on_sources(_Path(__file__).parent) as CACHE_DIR:
-    from . import degeneracy, landmarks, loopsearch, motion, raycast, resample, scoring, tilemap  # noqa: F401,E402
+    from . import degeneracy, landmarks, loopsearch, motion, raycast, resample, scoring, swarm, tilemap  # noqa: F401,E402
