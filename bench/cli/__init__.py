@@ -239,5 +239,33 @@ def main(argv=None) -> int:
         return 130
 
 
+def _exit(rc: int):
+    """End the process with ``rc``. Once numba has loaded compiled kernels, the interpreter's own
+    teardown (disposing of every kernel's LLVM library) took 0.5-0.8 s of a ``slam``'s wall time:
+    then the exit handlers run, the streams are flushed and the process ends without it. With a
+    thread of ours still running the ordinary exit waits for it as always."""
+    import threading
+
+    others = [t for t in threading.enumerate() if t is not threading.main_thread() and t.is_alive() and not t.daemon]
+    if "numba" not in sys.modules or others:
+        sys.exit(rc)
+    import atexit
+
+    try:
+        atexit._run_exitfuncs()
+    finally:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(rc)
+
+
+def cli():
+    """The ``fastslam-bench`` command (``python -m bench.cli``): ``main``, then ``_exit``."""
+    _exit(main())
+
+
 if __name__ == "__main__":
     sys.exit(main())
