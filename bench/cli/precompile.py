@@ -57,13 +57,28 @@ def decode(spec: list) -> tuple:
     return tuple(one(s) for s in spec)
 
 
-def signatures(family: str) -> dict:
-    """{'module.function': [signature spec, ...]} of ``family`` (an estimator name); {} when unlisted."""
+def _families() -> dict:
     try:
-        data = json.loads(SIGNATURES_FILE.read_text())
-    except (OSError, ValueError):
+        return json.loads(SIGNATURES_FILE.read_text()).get("families", {})
+    except (OSError, ValueError, AttributeError):
         return {}
-    return data.get("families", {}).get(family, {})
+
+
+def listed() -> list[str]:
+    """The estimator families whose kernels are listed."""
+    return sorted(_families())
+
+
+def signatures(family) -> dict:
+    """{'module.function': [signature spec, ...]} of ``family`` (an estimator name, or several: the
+    union of their lists); {} when unlisted."""
+    fams = _families()
+    out: dict = {}
+    for name in ([family] if isinstance(family, str) else family):
+        for key, specs in fams.get(name, {}).items():
+            have = out.setdefault(key, [])
+            have.extend(sp for sp in specs if sp not in have)
+    return out
 
 
 def _dispatcher(key: str):
@@ -84,7 +99,7 @@ def _share(sigs: dict, helper_group: bool) -> list:
     return sorted(mine, key=lambda kv: kv[0] in CALLER_LAST)
 
 
-def compile_group(family: str, helper_group: bool) -> int:
+def compile_group(family, helper_group: bool) -> int:
     """Compile (or load from the cache) the listed kernels of ``family``: those of the helper's
     module when ``helper_group``, else the others. Returns how many signatures were prepared."""
     n = 0
@@ -109,19 +124,20 @@ def cold() -> bool:
         return False
 
 
-def start(family: str):
-    """Launch the helper when the cache is cold, the family's kernels are listed and there is a
-    second core; returns its process, or None."""
-    if (os.cpu_count() or 1) < 2 or not signatures(family) or not cold():
+def start(family):
+    """Launch the helper when the cache is cold, the family's kernels (or the families', a list)
+    are listed and there is a second core; returns its process, or None."""
+    families = [family] if isinstance(family, str) else list(family)
+    if (os.cpu_count() or 1) < 2 or not signatures(families) or not cold():
         return None
     try:
-        return subprocess.Popen([sys.executable, "-m", "bench.cli.precompile", family], stdin=subprocess.DEVNULL,
+        return subprocess.Popen([sys.executable, "-m", "bench.cli.precompile", *families], stdin=subprocess.DEVNULL,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     except OSError:
         return None
 
 
-def finish(helper, family: str) -> None:
+def finish(helper, family) -> None:
     """Compile the non-helper kernels here, then wait for the helper (a helper that fails or
     hangs is given up on: the run compiles what is missing)."""
     if helper is None:
@@ -137,4 +153,4 @@ def finish(helper, family: str) -> None:
 
 
 if __name__ == "__main__":
-    compile_group(sys.argv[1], helper_group=True)
+    compile_group(sys.argv[1:], helper_group=True)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -383,7 +384,46 @@ def cmd_report(args):
     print(f"wrote {rep['markdown']} and {rep['html']} ({rep['figures']} figures)")
 
 
+def cmd_compile(args):
+    """Fill the compile cache ahead of the first run (an install step, a container image, a CI
+    cache): the listed kernels on two processes as a first ``slam`` would, then every warm-up."""
+    import time
+
+    from bench.cli import precompile
+    from bench.run.execution import ALL_BUILTIN, warm_up
+    from bench.run.specs import DataSpec, RunSpec
+
+    _plugins(args)  # a plugin's estimators can be named, and their kernels compiled too
+    if args.estimator:
+        from algorithms import ESTIMATORS
+
+        for name in args.estimator:
+            ESTIMATORS.get(name)  # an unknown name is refused here, in one line
+        names = list(dict.fromkeys(args.estimator))
+    else:
+        names = list(dict.fromkeys(name for name, _ in ALL_BUILTIN))
+    t0 = time.perf_counter()
+    print(f"compiling the numba kernels of {', '.join(names)} ...", file=sys.stderr, flush=True)
+    helper = precompile.start([n for n in names if n in precompile.listed()])
+    precompile.finish(helper, [n for n in names if n in precompile.listed()])
+    if args.estimator:
+        warm_up([RunSpec(suite="", experiment="", estimator=n, params=(), data=DataSpec(kind="scene", ref="scene_1"),
+                         seed=0) for n in names])
+    else:
+        warm_up(None)  # every built-in family, the beam model's variant included
+    from algorithms import kernels
+
+    where = kernels.CACHE_DIR or os.environ.get("NUMBA_CACHE_DIR") or "numba's default location"
+    print(f"kernels ready in {time.perf_counter() - t0:.1f} s (cache: {where})", file=sys.stderr)
+    return 0
+
+
 def add_parsers(sub):
+    sp = sub.add_parser("compile", help="compile the numba kernels into the cache ahead of the first run")
+    sp.add_argument("--estimator", "-e", action="append", help="only this estimator's (repeat; default: every built-in)")
+    sp.add_argument("--plugin", action="append", help="a .py file or module that registers estimators/optimisers")
+    sp.set_defaults(func=cmd_compile)
+
     sp = sub.add_parser("estimators", help="list the registered estimators and pose optimisers")
     sp.add_argument("--json", action="store_true")
     sp.add_argument("-v", "--verbose", action="store_true", help="list parameters and defaults")

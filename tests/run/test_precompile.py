@@ -65,3 +65,22 @@ def test_the_two_sides_share_the_kernels_out_and_the_matcher_goes_first():
         assert helper[0] == precompile.HELPER_FIRST
         if "scoring.gaussian_proposal" in sigs:
             assert caller[-1] == "scoring.gaussian_proposal"
+
+
+def test_the_compile_command_fills_a_cold_cache_for_the_first_run(tmp_path):
+    """``fastslam-bench compile -e fastslam`` ahead of the first run: afterwards the cache holds the
+    matcher (written by the helper) and both proposals, and a first ``slam`` finds it warm."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"), FASTSLAM_BENCH_CACHE=str(tmp_path / "data"))
+    r = subprocess.run([sys.executable, "-m", "bench.cli", "compile", "-e", "fastslam"], env=env, cwd=ROOT,
+                       capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr
+    assert "kernels ready in" in r.stderr and str(tmp_path / "numba") in r.stderr
+    for kernel in ("scoring.scan_match", "scoring.gaussian_proposal", "scoring.laplace_proposal",
+                   "tilemap.integrate_scans"):
+        assert any((tmp_path / "numba").rglob(f"{kernel}-*.nbi")), kernel
+    r = subprocess.run([sys.executable, "-c", "from bench.cli import precompile as p\nassert not p.cold()"], env=env,
+                       cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    r = subprocess.run([sys.executable, "-m", "bench.cli", "compile", "-e", "no-such-estimator"], env=env, cwd=ROOT,
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and "unknown estimator 'no-such-estimator'" in r.stderr
