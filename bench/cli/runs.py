@@ -271,6 +271,17 @@ def cmd_run(args):
           file=sys.stderr)
     from bench.run.signals import exit_code, handling
 
+    if not args.scheduler and (args.jobs is None or args.jobs > 1):
+        # a cold compile cache: the listed kernels of the suite's estimators on two processes, as a
+        # first slam does, before the suite's warm-up (which then loads them) and its workers
+        from bench.cli import precompile
+
+        families = sorted({s.estimator for s in unique} & set(precompile.listed()))
+        helper = precompile.start(families) if families else None
+        if helper is not None:
+            print(f"compiling the numba kernels of {', '.join(families)} on two cores: once per install, cached "
+                  "for later runs ...", file=sys.stderr, flush=True)
+            precompile.finish(helper, families)
     try:
         with handling():  # SIGINT and SIGTERM: the workers are stopped, finished runs kept, exit 130 / 143
             summary = run_specs(unique, out, jobs=args.jobs, scheduler=args.scheduler, progress=not args.quiet,

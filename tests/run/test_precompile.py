@@ -84,3 +84,21 @@ def test_the_compile_command_fills_a_cold_cache_for_the_first_run(tmp_path):
     r = subprocess.run([sys.executable, "-m", "bench.cli", "compile", "-e", "no-such-estimator"], env=env, cwd=ROOT,
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 2 and "unknown estimator 'no-such-estimator'" in r.stderr
+
+
+def test_a_suite_on_a_cold_cache_compiles_on_two_cores_before_its_workers(tmp_path):
+    if (os.cpu_count() or 1) < 2:
+        pytest.skip("one core: the helper is not started")
+    suite = tmp_path / "tiny.toml"
+    suite.write_text('name = "tiny"\nseeds = [0]\n[defaults]\nsensor = "sparse"\nmax_frames = 12\n[[experiment]]\n'
+                     'name = "main"\nscenes = ["scene_1"]\nestimators = ["fastslam", "odometry"]\n'
+                     'params = { particles = 4 }\n')
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"), FASTSLAM_BENCH_CACHE=str(tmp_path / "data"))
+    cmd = [sys.executable, "-m", "bench.cli", "run", str(suite), "-o", str(tmp_path / "res"), "--no-report", "-j", "2"]
+    r = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr
+    assert "compiling the numba kernels of fastslam on two cores" in r.stderr
+    assert any((tmp_path / "numba").rglob("scoring.scan_match-*.nbi"))
+    assert len(list((tmp_path / "res" / "runs").glob("*/record.json"))) == 2
+    again = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0 and "on two cores" not in again.stderr  # warm: nothing started
