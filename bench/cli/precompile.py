@@ -6,11 +6,16 @@ family and their argument types are listed in ``kernel_signatures.json`` (made b
 ``python scripts/kernel_signatures.py`` from a warm-up of each family; a test checks it is current).
 When the compile cache is cold, ``start`` launches a helper process that compiles the
 ``kernels.scoring`` group into the cache, the matcher first (it compiles the likelihood every
-scoring kernel calls), and ``finish`` compiles the other kernels here meanwhile, then the kernels
-of ``CALLER_LAST`` (the sampled proposal: by then the helper has cached the likelihood it calls,
-which this process loads instead of compiling it again), then waits for the helper. The run that
-follows loads everything from the cache. The split is measured: on 2 cores the helper's share was
-11 s of a 13 s first run and this process's 7 s before the proposal moved here. Nothing here changes what a kernel computes: the same
+scoring kernel calls), and ``finish`` compiles the other kernels here meanwhile, then waits for
+the helper. The kernels of ``SHARED`` (the sampled proposal) go to whichever side reaches them
+first, each claimed by creating a file in a folder the two share: the helper after its group,
+this process after its own (by then the helper has cached the likelihood, which this process
+loads instead of compiling it again). Which side is done first changes from run to run on a
+machine whose speed drifts (the helper first by 4.7 s in one cold run, this process first by
+3.7 s in another): whichever it is takes the proposal, so neither waits for the other longer than
+one kernel's compile. (Three interleaved cold pairs of ``scripts/first_run.py`` read 13.9 / 16.2 /
+19.9 s with the proposal always here and 14.2 / 19.0 / 15.2 s claimed: the machine's drift is
+larger than the difference.) The run that follows loads everything from the cache. Nothing here changes what a kernel computes: the same
 functions are compiled for the same types, earlier. Whatever goes wrong (no list for the family,
 a signature the list does not have, a helper that fails) only costs the parallelism: the run then
 compiles what it needs as before.
@@ -26,7 +31,7 @@ from pathlib import Path
 SIGNATURES_FILE = Path(__file__).with_name("kernel_signatures.json")
 HELPER_GROUP = "scoring"  # the kernels module the helper compiles; the caller compiles the others
 HELPER_FIRST = "scoring.scan_match"  # compiled first: the likelihood it calls is the others' too
-CALLER_LAST = ("scoring.gaussian_proposal",)  # of the helper's module, compiled here after the rest
+SHARED = ("scoring.gaussian_proposal",)  # of the helper's module: compiled by the side that reaches it first
 HELPER_TIMEOUT_S = 600
 
 
@@ -90,20 +95,34 @@ def _dispatcher(key: str):
 
 def _share(sigs: dict, helper_group: bool) -> list:
     """The (kernel, signatures) pairs one side compiles, in its order: the helper the
-    ``HELPER_GROUP`` module's but ``CALLER_LAST``, ``HELPER_FIRST`` first; the caller the other
-    modules', then ``CALLER_LAST``."""
+    ``HELPER_GROUP`` module's, ``HELPER_FIRST`` first; the caller the other modules'; each then
+    ``SHARED`` (claimed: only one side compiles it)."""
     mine = [(k, v) for k, v in sigs.items()
-            if (k.split(".", 1)[0] == HELPER_GROUP and k not in CALLER_LAST) == helper_group]
+            if k not in SHARED and (k.split(".", 1)[0] == HELPER_GROUP) == helper_group]
     if helper_group:
-        return sorted(mine, key=lambda kv: kv[0] != HELPER_FIRST)
-    return sorted(mine, key=lambda kv: kv[0] in CALLER_LAST)
+        mine.sort(key=lambda kv: kv[0] != HELPER_FIRST)
+    return mine + [(k, sigs[k]) for k in SHARED if k in sigs]
 
 
-def compile_group(family, helper_group: bool) -> int:
+def _claim(claims, key: str) -> bool:
+    """Whether this side compiles the shared kernel ``key``: the first to create its file in the
+    folder ``claims`` does."""
+    try:
+        os.close(os.open(os.path.join(claims, key), os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+        return True
+    except OSError:  # FileExistsError: the other side was first
+        return False
+
+
+def compile_group(family, helper_group: bool, claims=None) -> int:
     """Compile (or load from the cache) the listed kernels of ``family``: those of the helper's
-    module when ``helper_group``, else the others. Returns how many signatures were prepared."""
+    module when ``helper_group``, else the others, and the ``SHARED`` ones this side claims in the
+    folder ``claims`` (the caller compiles them all without one). Returns how many signatures were
+    prepared."""
     n = 0
     for key, specs in _share(signatures(family), helper_group):
+        if key in SHARED and not (_claim(claims, key) if claims is not None else not helper_group):
+            continue  # the other side has it
         try:
             disp = _dispatcher(key)
             for spec in specs:
@@ -130,11 +149,16 @@ def start(family):
     families = [family] if isinstance(family, str) else list(family)
     if (os.cpu_count() or 1) < 2 or not signatures(families) or not cold():
         return None
+    import tempfile
+
     try:
-        return subprocess.Popen([sys.executable, "-m", "bench.cli.precompile", *families], stdin=subprocess.DEVNULL,
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        claims = tempfile.mkdtemp(prefix="fsb-precompile-")
+        helper = subprocess.Popen([sys.executable, "-m", "bench.cli.precompile", claims, *families],
+                                  stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     except OSError:
         return None
+    helper.fsb_claims = claims  # the folder the two sides claim the shared kernels in
+    return helper
 
 
 def finish(helper, family) -> None:
@@ -142,15 +166,21 @@ def finish(helper, family) -> None:
     hangs is given up on: the run compiles what is missing)."""
     if helper is None:
         return
+    import shutil
+
+    claims = getattr(helper, "fsb_claims", None)
     try:
-        compile_group(family, helper_group=False)
+        compile_group(family, helper_group=False, claims=claims)
         helper.wait(timeout=HELPER_TIMEOUT_S)
     except subprocess.TimeoutExpired:
         helper.kill()
     except BaseException:
         helper.kill()
         raise
+    finally:
+        if claims:
+            shutil.rmtree(claims, ignore_errors=True)
 
 
 if __name__ == "__main__":
-    compile_group(sys.argv[1:], helper_group=True)
+    compile_group(sys.argv[2:], helper_group=True, claims=sys.argv[1])

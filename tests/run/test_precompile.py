@@ -53,18 +53,22 @@ def test_a_cold_cache_is_filled_by_the_helper_and_a_warm_one_starts_nothing(tmp_
     assert r.returncode == 0, r.stderr
 
 
-def test_the_two_sides_share_the_kernels_out_and_the_matcher_goes_first():
-    """Every listed kernel is compiled by exactly one side; the helper starts with the matcher (it
-    compiles the likelihood every scoring kernel calls) and the caller ends with the sampled
-    proposal, which loads that likelihood from the cache instead of compiling it again."""
+def test_the_two_sides_share_the_kernels_out_and_the_matcher_goes_first(tmp_path):
+    """Every listed kernel is compiled by one side: the helper starts with the matcher (it compiles
+    the likelihood every scoring kernel calls), and the sampled proposal, last on both sides, goes
+    to the side that claims it first."""
     for family in ("fastslam", "fastslam-pso", "fastslam-de", "graph-slam"):
         sigs = precompile.signatures(family)
         helper = [k for k, _ in precompile._share(sigs, True)]
         caller = [k for k, _ in precompile._share(sigs, False)]
-        assert sorted(helper + caller) == sorted(sigs) and not set(helper) & set(caller)
+        shared = [k for k in precompile.SHARED if k in sigs]
+        assert sorted(set(helper + caller)) == sorted(sigs) and set(helper) & set(caller) == set(shared)
         assert helper[0] == precompile.HELPER_FIRST
-        if "scoring.gaussian_proposal" in sigs:
-            assert caller[-1] == "scoring.gaussian_proposal"
+        assert helper[len(helper) - len(shared):] == caller[len(caller) - len(shared):] == shared
+    claims = tmp_path / "claims"
+    claims.mkdir()
+    key = precompile.SHARED[0]
+    assert precompile._claim(str(claims), key) and not precompile._claim(str(claims), key)
 
 
 def test_the_compile_command_fills_a_cold_cache_for_the_first_run(tmp_path):
