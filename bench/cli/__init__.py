@@ -241,7 +241,7 @@ def main(argv=None) -> int:
 
 def _exit(rc: int):
     """End the process with ``rc``. Once numba has loaded compiled kernels, the interpreter's own
-    teardown (disposing of every kernel's LLVM library) took 0.5-0.8 s of a ``slam``'s wall time:
+    teardown (disposing of every kernel's LLVM library) took 0.5-1.0 s of a ``slam``'s wall time:
     then the exit handlers run, the streams are flushed and the process ends without it. With a
     thread of ours still running the ordinary exit waits for it as always."""
     import threading

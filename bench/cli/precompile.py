@@ -151,14 +151,45 @@ def start(family):
         return None
     import tempfile
 
+    import shutil
+    import tempfile
+
+    claims = None
     try:
         claims = tempfile.mkdtemp(prefix="fsb-precompile-")
         helper = subprocess.Popen([sys.executable, "-m", "bench.cli.precompile", claims, *families],
                                   stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     except OSError:
+        if claims:
+            shutil.rmtree(claims, ignore_errors=True)
         return None
     helper.fsb_claims = claims  # the folder the two sides claim the shared kernels in
     return helper
+
+
+def abandon(helper) -> None:
+    """Stop a helper whose run will not happen (its folder of claims goes with it)."""
+    if helper is None:
+        return
+    import shutil
+
+    helper.kill()
+    if getattr(helper, "fsb_claims", None):
+        shutil.rmtree(helper.fsb_claims, ignore_errors=True)
+
+
+def compile_listed(families, announce: str | None = None) -> bool:
+    """On a cold cache, the listed kernels of ``families`` (estimator names; the unlisted are left
+    to the warm-up) on two processes, at once; ``announce`` is said on stderr when it happens.
+    Returns whether a helper ran."""
+    families = [f for f in families if f in set(listed())]
+    helper = start(families) if families else None
+    if helper is None:
+        return False
+    if announce:
+        print(announce.format(names=", ".join(families)), file=sys.stderr, flush=True)
+    finish(helper, families)
+    return True
 
 
 def finish(helper, family) -> None:

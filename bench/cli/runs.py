@@ -174,8 +174,7 @@ def _slam(args):
     try:
         ds = open_run_dataset(spec)  # a bad dataset is refused here, in one line, before a run is recorded
     except BaseException:
-        if helper is not None:
-            helper.kill()
+        precompile.abandon(helper)
         raise
     print(f"running {spec.name} on {spec.data.label} (seed {spec.seed}) ...", file=sys.stderr)
     from bench.run.execution import warm_up
@@ -276,12 +275,9 @@ def cmd_run(args):
         # first slam does, before the suite's warm-up (which then loads them) and its workers
         from bench.cli import precompile
 
-        families = sorted({s.estimator for s in unique} & set(precompile.listed()))
-        helper = precompile.start(families) if families else None
-        if helper is not None:
-            print(f"compiling the numba kernels of {', '.join(families)} on two cores: once per install, cached "
-                  "for later runs ...", file=sys.stderr, flush=True)
-            precompile.finish(helper, families)
+        precompile.compile_listed(sorted({s.estimator for s in unique}),
+                                  announce="compiling the numba kernels of {names} on two cores: once per install, "
+                                           "cached for later runs ...")
     try:
         with handling():  # SIGINT and SIGTERM: the workers are stopped, finished runs kept, exit 130 / 143
             summary = run_specs(unique, out, jobs=args.jobs, scheduler=args.scheduler, progress=not args.quiet,
@@ -415,8 +411,7 @@ def cmd_compile(args):
         names = list(dict.fromkeys(name for name, _ in ALL_BUILTIN))
     t0 = time.perf_counter()
     print(f"compiling the numba kernels of {', '.join(names)} ...", file=sys.stderr, flush=True)
-    helper = precompile.start([n for n in names if n in precompile.listed()])
-    precompile.finish(helper, [n for n in names if n in precompile.listed()])
+    precompile.compile_listed(names)
     if args.estimator:
         warm_up([RunSpec(suite="", experiment="", estimator=n, params=(), data=DataSpec(kind="scene", ref="scene_1"),
                          seed=0) for n in names])

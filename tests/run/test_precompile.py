@@ -106,3 +106,16 @@ def test_a_suite_on_a_cold_cache_compiles_on_two_cores_before_its_workers(tmp_pa
     assert len(list((tmp_path / "res" / "runs").glob("*/record.json"))) == 2
     again = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0 and "on two cores" not in again.stderr  # warm: nothing started
+
+
+def test_an_abandoned_helper_is_stopped_and_leaves_no_folder(tmp_path):
+    if (os.cpu_count() or 1) < 2:
+        pytest.skip("one core: the helper is not started")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    code = ("import os\nfrom bench.cli import precompile as p\n"
+            "h = p.start('fastslam')\n"
+            "assert h is not None and os.path.isdir(h.fsb_claims)\n"
+            "p.abandon(h)\n"
+            "assert h.wait(timeout=60) != 0 and not os.path.exists(h.fsb_claims)\n")
+    r = subprocess.run([sys.executable, "-c", code], env=env, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
