@@ -71,6 +71,14 @@ class Estimator:
     def step(self, frame: Frame) -> np.ndarray:
         raise NotImplementedError
 
+    def kernels(self) -> frozenset | None:
+        """The numba kernels this estimator, as ``reset``, can call: names ``"module.function"`` of
+        ``algorithms.kernels`` (``"scoring.scan_match"``). A first run on an install compiles only
+        these of its family's listed kernels (``bench/cli/kernel_signatures.json``), so a naming that
+        misses one costs that kernel's compile inside the run, never a wrong result. None (the
+        default): unknown, every listed one is compiled."""
+        return None
+
     def finish(self) -> None:
         """The data have ended: work an estimator does once, after its last ``step`` and before
         ``trajectory``, ``map`` and ``pose_graph`` are read (a pose graph's final optimisation). The

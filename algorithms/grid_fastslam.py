@@ -343,6 +343,24 @@ class GridFastSLAM(Estimator):
         self.updates = 0
         self.diagnostics = {}
 
+    def kernels(self) -> frozenset:
+        """What ``step`` and ``map`` can reach with this configuration and sensor (``reset``): the
+        proposal of ``proposal_fit``, the blind fusion only when it is on, the fitness and the
+        optimiser's own kernels only with an optimiser. (The loop search's kernels are not in the
+        listed signatures: its first use compiles them, as before.)"""
+        c = self.config
+        out = {"motion.sample_motion", "resample.low_variance", "tilemap.mark_cow", "tilemap._plan_cow",
+               "tilemap._copy_tiles", "tilemap.integrate_scans", "tilemap.resample_tables", "tilemap.dense_of",
+               "scoring.laplace_proposal" if self.track else "scoring.gaussian_proposal"}
+        if c.match:
+            out.add("scoring.scan_match")
+            if self.blind_ratio > 0:
+                out |= {"degeneracy.scan_information", "degeneracy.blind_fuse"}
+        if c.optimiser != "none":
+            out.add("scoring.score_poses")
+            out |= set(getattr(self.optimiser, "kernels", ()))
+        return frozenset(out)
+
     # ------------------------------------------------------------------ helpers
     def _fitness(self, ranges):
         from .kernels import scoring as sc

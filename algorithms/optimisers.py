@@ -55,6 +55,8 @@ def pose_diff(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 class PoseOptimiser:
+    kernels: tuple = ()  # the numba kernels optimise() calls ("module.function" of algorithms.kernels)
+
     @dataclass
     class Config:
         pass
@@ -77,6 +79,8 @@ class NoMove(PoseOptimiser):
 
 @OPTIMISERS.register("pso", "particle swarm optimisation: inertia w, accelerations c1, c2, zero initial velocity; returns each member's best")
 class PSO(PoseOptimiser):
+    kernels = ("swarm.pso_step", "swarm.pso_keep_best")
+
     @dataclass
     class Config:
         iterations: int = 10
@@ -129,6 +133,8 @@ def _three_partners(n, idx, rng):
 
 @OPTIMISERS.register("de", "differential evolution DE/rand/1/bin with scale F and crossover CR; greedy selection")
 class DifferentialEvolution(PoseOptimiser):
+    kernels = ("swarm.clashing_rows", "swarm.skip_own_index", "swarm.de_trial", "swarm.de_select")
+
     @dataclass
     class Config:
         iterations: int = 10

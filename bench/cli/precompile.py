@@ -31,7 +31,9 @@ from pathlib import Path
 SIGNATURES_FILE = Path(__file__).with_name("kernel_signatures.json")
 HELPER_GROUP = "scoring"  # the kernels module the helper compiles; the caller compiles the others
 HELPER_FIRST = "scoring.scan_match"  # compiled first: the likelihood it calls is the others' too
-SHARED = ("scoring.gaussian_proposal",)  # of the helper's module: compiled by the side that reaches it first
+# of the helper's module, compiled by the side that reaches them first: the proposals and the fitness
+# (by then the helper has cached the likelihood they call)
+SHARED = ("scoring.gaussian_proposal", "scoring.laplace_proposal", "scoring.score_poses")
 HELPER_TIMEOUT_S = 600
 
 
@@ -114,15 +116,21 @@ def _claim(claims, key: str) -> bool:
         return False
 
 
-def compile_group(family, helper_group: bool, claims=None) -> int:
+def compile_group(family, helper_group: bool, claims=None, only=None) -> int:
     """Compile (or load from the cache) the listed kernels of ``family``: those of the helper's
     module when ``helper_group``, else the others, and the ``SHARED`` ones this side claims in the
-    folder ``claims`` (the caller compiles them all without one). Returns how many signatures were
-    prepared."""
+    folder ``claims`` (the caller compiles them all without one). The helper claims each of its
+    kernels after ``HELPER_FIRST``, so the caller can take one off its list (``skip``). ``only``: a
+    set of names, the others left out. Returns how many signatures were prepared."""
     n = 0
     for key, specs in _share(signatures(family), helper_group):
-        if key in SHARED and not (_claim(claims, key) if claims is not None else not helper_group):
-            continue  # the other side has it
+        if only is not None and key not in only:
+            continue
+        if claims is None:
+            if helper_group and key in SHARED:
+                continue  # no folder to claim in: the caller compiles them
+        elif (key in SHARED or (helper_group and key != HELPER_FIRST)) and not _claim(claims, key):
+            continue  # the other side has it, or the run needs it not
         try:
             disp = _dispatcher(key)
             for spec in specs:
@@ -149,8 +157,6 @@ def start(family):
     families = [family] if isinstance(family, str) else list(family)
     if (os.cpu_count() or 1) < 2 or not signatures(families) or not cold():
         return None
-    import tempfile
-
     import shutil
     import tempfile
 
@@ -165,6 +171,42 @@ def start(family):
         return None
     helper.fsb_claims = claims  # the folder the two sides claim the shared kernels in
     return helper
+
+
+def skip(helper, keys) -> None:
+    """Take ``keys`` (kernel names) off the helper's list: the run will not call them. The helper
+    claims each kernel after its first before compiling it, so one claimed here is left out, unless
+    the helper has begun it already."""
+    claims = getattr(helper, "fsb_claims", None)
+    if claims is None:
+        return
+    for key in keys:
+        _claim(claims, key)
+
+
+def needed(spec, dataset) -> frozenset | None:
+    """The kernels the run of ``spec`` on ``dataset`` can call (``Estimator.kernels`` of the
+    estimator reset on the dataset's setup), or None when it cannot say (every listed one is
+    then prepared)."""
+    try:
+        import numpy as np
+
+        from algorithms import ESTIMATORS
+
+        est = ESTIMATORS.create(spec.estimator, **dict(spec.params))
+        est.reset(dataset.setup(), np.random.default_rng(0))
+        ks = est.kernels()
+        return None if ks is None else frozenset(ks)
+    except Exception:  # noqa: BLE001 - the run itself reports what is wrong with its parameters
+        return None
+
+
+def prepare(family, only=None) -> int:
+    """Compile (or load from the cache) the listed kernels of ``family`` here, of ``only`` (a set of
+    names) when given: the warm-up of a single run, whose later updates may call a kernel its first
+    frames do not. Returns how many signatures were prepared."""
+    return (compile_group(family, helper_group=False, only=only)
+            + compile_group(family, helper_group=True, only=only))
 
 
 def abandon(helper) -> None:
@@ -192,16 +234,22 @@ def compile_listed(families, announce: str | None = None) -> bool:
     return True
 
 
-def finish(helper, family) -> None:
-    """Compile the non-helper kernels here, then wait for the helper (a helper that fails or
-    hangs is given up on: the run compiles what is missing)."""
+def finish(helper, family, only=None, idle=None) -> None:
+    """Compile the non-helper kernels here (of ``only``, a set of names, when given), then wait for
+    the helper (a helper that fails or hangs is given up on: the run compiles what is missing).
+    ``idle``: a callable run here when this side is done first (an import the run needs later)."""
     if helper is None:
         return
     import shutil
 
     claims = getattr(helper, "fsb_claims", None)
     try:
-        compile_group(family, helper_group=False, claims=claims)
+        compile_group(family, helper_group=False, claims=claims, only=only)
+        if idle is not None and helper.poll() is None:
+            try:
+                idle()
+            except Exception:  # noqa: BLE001 - only a head start: the run does it again and reports
+                pass
         helper.wait(timeout=HELPER_TIMEOUT_S)
     except subprocess.TimeoutExpired:
         helper.kill()

@@ -179,11 +179,20 @@ def _slam(args):
     print(f"running {spec.name} on {spec.data.label} (seed {spec.seed}) ...", file=sys.stderr)
     from bench.run.execution import warm_up
 
+    # the kernels this configuration on this sensor can call (None: the estimator cannot say): the
+    # others of its family's list are not compiled (scene_1's default run calls neither the sampled
+    # proposal nor the blind-direction fusion, 4.9 of its 20 s of serial compile)
+    only = precompile.needed(spec, ds)
     if helper is not None:
+        if only is not None:
+            precompile.skip(helper, set(precompile.signatures(spec.estimator)) - only)
         print(f"compiling the numba kernels of {spec.estimator} on two cores: once per install, cached for later "
               "runs ...", file=sys.stderr, flush=True)
-    precompile.finish(helper, spec.estimator)
-    warm_up([spec], announce=True)  # only this estimator's kernels; says so when it compiles
+    precompile.finish(helper, spec.estimator, only=only, idle=_picture_imports)
+    if only is not None:  # loaded from the cache now; a run whose first frames do not reach one has it
+        precompile.prepare(spec.estimator, only)
+    # only this estimator's kernels, on this run's own data when it named them; says so when it compiles
+    warm_up([spec], announce=True, dataset=ds if only is not None else None)
     payload = execute(spec, plugins=plugins, dataset=ds)
     rec = payload["record"]
     store = ResultStore(out)
@@ -219,6 +228,11 @@ def _slam(args):
         print(f"fastslam-bench: skipped: {rec['error']}", file=sys.stderr)
         return 1
     return 0
+
+
+def _picture_imports():
+    """What drawing a run's map imports (matplotlib): done while a first run waits for its helper."""
+    import bench.report.plots  # noqa: F401
 
 
 def _run_picture(path, spec, ds, payload, rec):

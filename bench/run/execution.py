@@ -34,11 +34,17 @@ def _configs(specs) -> list:
     return list(dict.fromkeys((s.estimator, tuple((k, v) for k, v in s.params if k != "particles")) for s in specs))
 
 
-def warm_up(specs=None, announce: bool = False):
+def warm_up(specs=None, announce: bool = False, dataset=None):
     """Compile (first use on an install) or load from numba's cache the kernels of the estimators
     that ``specs`` use (every built-in family when None), once per process, so that no run's timing
     includes it and nothing else is compiled. With ``announce``, a compile that takes a while says so
-    on stderr while it happens and how long it took."""
+    on stderr while it happens and how long it took.
+
+    By default each estimator runs on the first frames of a built-in scene with a sparse sensor, with
+    its defaults and its ``warm_params``, so that what a suite's runs reach on any sensor is
+    compiled. With ``dataset`` (the dataset of the one run in ``specs``) it runs on that dataset's
+    first frames with the run's own parameters only: a single run compiles what it calls (its
+    caller has prepared the kernels its later frames may reach, ``Estimator.kernels``)."""
     todo = [c for c in (ALL_BUILTIN if specs is None else _configs(specs)) if c not in _WARM]
     if not todo:
         return
@@ -62,7 +68,10 @@ def warm_up(specs=None, announce: bool = False):
     t0 = time.perf_counter()
     try:
         try:
-            ds = dataset_for("scene_1", seed=0, sensor="sparse").truncated(4)  # cached after the first time
+            if dataset is not None:
+                ds = dataset.truncated(4)
+            else:
+                ds = dataset_for("scene_1", seed=0, sensor="sparse").truncated(4)  # cached after the first time
         except Exception as e:  # noqa: BLE001 - a warm-up never stops a benchmark
             warn("the kernels", e)
             return
@@ -75,7 +84,7 @@ def warm_up(specs=None, announce: bool = False):
                 kw = dict(params)
                 if any(f.name == "particles" for f in entry.config_fields()):
                     kw["particles"] = 4
-                for extra in ({},) + tuple(entry.cls.warm_params):
+                for extra in ({},) + (() if dataset is not None else tuple(entry.cls.warm_params)):
                     if any(k in kw for k in extra):
                         continue  # the run's own choice
                     est = ESTIMATORS.create(name, **kw, **extra)

@@ -119,3 +119,59 @@ def test_an_abandoned_helper_is_stopped_and_leaves_no_folder(tmp_path):
             "assert h.wait(timeout=60) != 0 and not os.path.exists(h.fsb_claims)\n")
     r = subprocess.run([sys.executable, "-c", code], env=env, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
+
+
+def test_a_kernel_the_run_will_not_call_is_compiled_by_neither_side(tmp_path, monkeypatch):
+    """``skip`` takes kernels off the helper's list (it claims each after the matcher before
+    compiling it) and ``only`` off the caller's; a shared kernel still goes to one side."""
+    compiled = []
+
+    class Fake:
+        def __init__(self, key):
+            self.key = key
+
+        def compile(self, sig):
+            compiled.append(self.key)
+
+    monkeypatch.setattr(precompile, "_dispatcher", Fake)
+    sigs = precompile.signatures("fastslam")
+    only = set(sigs) - {"scoring.gaussian_proposal", "degeneracy.blind_fuse"}
+    claims = tmp_path / "claims"
+    claims.mkdir()
+
+    class Helper:
+        fsb_claims = str(claims)
+
+    precompile.skip(Helper, set(sigs) - only)
+    precompile.compile_group("fastslam", helper_group=True, claims=str(claims))
+    helper_side = set(compiled)
+    compiled.clear()
+    precompile.compile_group("fastslam", helper_group=False, claims=str(claims), only=only)
+    caller_side = set(compiled)
+    assert helper_side | caller_side == only and not helper_side & caller_side
+    assert precompile.HELPER_FIRST in helper_side and "scoring.laplace_proposal" in helper_side  # first to claim it
+    compiled.clear()
+    assert precompile.prepare("fastslam", only) == len(only) and set(compiled) == only  # the warm-up's, in one process
+
+
+def test_a_first_slam_compiles_only_what_its_configuration_calls(tmp_path):
+    """scene_1's default run (the paper's kind of sensor: the Laplace proposal, no blind fusion) on
+    an empty cache: the sampled proposal and the blind fusion are not compiled, and the run's result
+    is the one a warm cache gives."""
+    import json
+
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"), FASTSLAM_BENCH_CACHE=str(tmp_path / "data"))
+    cmd = [sys.executable, "-m", "bench.cli", "slam", "scene_1", "-e", "fastslam", "-p", "particles=4",
+           "--max-frames", "40", "--json"]
+    r = subprocess.run(cmd + ["-o", str(tmp_path / "cold")], env=env, cwd=ROOT, capture_output=True, text=True,
+                       timeout=900)
+    assert r.returncode == 0, r.stderr
+    cache = tmp_path / "numba"
+    for kernel in ("scoring.scan_match", "scoring.laplace_proposal", "tilemap.integrate_scans"):
+        assert any(cache.rglob(f"{kernel}-*.nbi")), kernel
+    for kernel in ("scoring.gaussian_proposal", "degeneracy.blind_fuse"):
+        assert not any(cache.rglob(f"{kernel}-*.nbi")), kernel
+    again = subprocess.run(cmd + ["-o", str(tmp_path / "warm")], env=env, cwd=ROOT, capture_output=True, text=True,
+                           timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert json.loads(again.stdout)["ate_rmse"] == json.loads(r.stdout)["ate_rmse"]

@@ -1,0 +1,78 @@
+"""``Estimator.kernels``: the listed kernels an estimator, as reset, can call. A first run compiles
+only those (bench/cli/precompile.py), so one it calls but does not name would be compiled inside
+the run. Every listed kernel is wrapped here to record its calls, and each configuration's calls
+must be among the names it gave."""
+import numpy as np
+import pytest
+
+from algorithms import ESTIMATORS
+from algorithms import kernels as K  # noqa: F401 - the package whose modules are patched
+from bench.cli import precompile
+from bench.data.simulate import dataset_for
+
+LISTED = sorted(set(precompile.signatures(precompile.listed())))
+
+
+@pytest.fixture
+def calls(monkeypatch):
+    """The names of the listed kernels called while the test runs."""
+    import importlib
+
+    seen = set()
+    for key in LISTED:
+        mod, fn = key.split(".", 1)
+        m = importlib.import_module(f"algorithms.kernels.{mod}")
+        real = getattr(m, fn)
+
+        def rec(*a, _real=real, _key=key, **k):
+            seen.add(_key)
+            return _real(*a, **k)
+
+        monkeypatch.setattr(m, fn, rec)
+    return seen
+
+
+CASES = [  # (estimator, parameters, sensor): the at-mode and drawn proposals, the blind fusion, the beam model, optimisers
+    ("fastslam", {}, None),
+    ("fastslam", {}, "sparse"),
+    ("fastslam", {}, "reference"),
+    ("fastslam", {"model": "beam"}, "sparse"),
+    ("fastslam", {"proposal_fit": "laplace"}, "sparse"),
+    ("fastslam", {"blind_ratio": 0.0}, "sparse"),
+    ("fastslam-pso", {}, "reference"),
+    ("fastslam-de", {}, "sparse"),
+]
+
+
+@pytest.mark.parametrize("name,params,sensor", CASES)
+def test_an_estimator_calls_only_the_kernels_it_names(calls, name, params, sensor):
+    ds = dataset_for("scene_1", seed=0, sensor=sensor).truncated(12)
+    est = ESTIMATORS.create(name, particles=4, **params)
+    est.reset(ds.setup(), np.random.default_rng(0))
+    named = est.kernels()
+    assert named is not None and set(named) <= set(LISTED) | {"degeneracy.scan_information"}
+    for f in ds.frames():
+        est.step(f)
+    est.finish()
+    est.map()
+    assert "scoring.scan_match" in calls  # the recorder sees the calls
+    assert calls <= set(named), f"called but not named: {sorted(calls - set(named))}"
+
+
+def test_the_names_follow_the_configuration():
+    ds = dataset_for("scene_1", seed=0, sensor="sparse").truncated(4)
+
+    def named(name, **kw):
+        est = ESTIMATORS.create(name, particles=4, **kw)
+        est.reset(ds.setup(), np.random.default_rng(0))
+        return est.kernels()
+
+    at_mode = named("fastslam")
+    assert {"scoring.gaussian_proposal", "degeneracy.blind_fuse"} <= at_mode
+    assert "scoring.laplace_proposal" not in at_mode and "scoring.score_poses" not in at_mode
+    assert "degeneracy.blind_fuse" not in named("fastslam", blind_ratio=0.0)
+    assert "scoring.laplace_proposal" in named("fastslam", proposal_fit="laplace")
+    assert {"scoring.score_poses", "swarm.pso_step"} <= named("fastslam-pso")
+    assert {"scoring.score_poses", "swarm.de_trial"} <= named("fastslam-de")
+    assert "scoring.scan_match" not in named("fastslam", match=False)
+    assert ESTIMATORS.create("odometry").kernels() is None  # an estimator that does not say
