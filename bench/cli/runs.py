@@ -188,7 +188,7 @@ def _slam(args):
             precompile.skip(helper, set(precompile.signatures(spec.estimator)) - only)
         print(f"compiling the numba kernels of {spec.estimator} on two cores: once per install, cached for later "
               "runs ...", file=sys.stderr, flush=True)
-    precompile.finish(helper, spec.estimator, only=only, idle=_picture_imports)
+    precompile.finish(helper, spec.estimator, only=only, idle=_late_imports)
     if only is not None:  # loaded from the cache now; a run whose first frames do not reach one has it
         precompile.prepare(spec.estimator, only)
     # only this estimator's kernels, on this run's own data when it named them; says so when it compiles
@@ -230,8 +230,11 @@ def _slam(args):
     return 0
 
 
-def _picture_imports():
-    """What drawing a run's map imports (matplotlib): done while a first run waits for its helper."""
+def _late_imports():
+    """What storing a run (pandas, for its diagnostics) and drawing its map (matplotlib) import:
+    done while a first run waits for its helper."""
+    import pandas  # noqa: F401
+
     import bench.report.plots  # noqa: F401
 
 
