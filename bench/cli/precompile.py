@@ -192,7 +192,10 @@ def needed(spec, dataset) -> frozenset | None:
         import numpy as np
 
         from algorithms import ESTIMATORS
+        from algorithms.base import Estimator
 
+        if ESTIMATORS.get(spec.estimator).cls.kernels is Estimator.kernels:
+            return None  # it does not say: no reset spent on asking
         est = ESTIMATORS.create(spec.estimator, **dict(spec.params))
         est.reset(dataset.setup(), np.random.default_rng(0))
         ks = est.kernels()

@@ -76,3 +76,24 @@ def test_the_names_follow_the_configuration():
     assert {"scoring.score_poses", "swarm.de_trial"} <= named("fastslam-de")
     assert "scoring.scan_match" not in named("fastslam", match=False)
     assert ESTIMATORS.create("odometry").kernels() is None  # an estimator that does not say
+
+
+def test_a_first_run_asks_the_estimator_on_its_own_dataset(monkeypatch):
+    """``precompile.needed``: the names of the estimator reset on the run's dataset; None, without a
+    reset, for one that does not name its kernels, and None when the reset fails (the run reports it)."""
+    from bench.run.execution import open_run_dataset
+    from bench.run.specs import DataSpec, RunSpec
+
+    def spec(name, **params):
+        return RunSpec(suite="", experiment="", estimator=name, params=tuple(params.items()),
+                       data=DataSpec(kind="scene", ref="scene_1", sensor="reference"), seed=0)
+
+    ds = open_run_dataset(spec("fastslam"))
+    assert {"scoring.scan_match", "scoring.laplace_proposal"} <= precompile.needed(spec("fastslam"), ds)
+    assert "scoring.gaussian_proposal" not in precompile.needed(spec("fastslam"), ds)
+    from algorithms.baselines import Odometry
+
+    resets = []
+    monkeypatch.setattr(Odometry, "reset", lambda *a: resets.append(a))
+    assert precompile.needed(spec("odometry"), ds) is None and not resets
+    assert precompile.needed(spec("fastslam", particles=0), ds) is None
