@@ -7,7 +7,7 @@ family and their argument types are listed in ``kernel_signatures.json`` (made b
 When the compile cache is cold, ``start`` launches a helper process that compiles the
 ``kernels.scoring`` group into the cache, the matcher first (it compiles the likelihood every
 scoring kernel calls), and ``finish`` compiles the other kernels here meanwhile, then waits for
-the helper. The kernels of ``SHARED`` (the sampled proposal) go to whichever side reaches them
+the helper. The kernels of ``SHARED`` (the proposals, the fitness) go to whichever side reaches them
 first, each claimed by creating a file in a folder the two share: the helper after its group,
 this process after its own (by then the helper has cached the likelihood, which this process
 loads instead of compiling it again). Which side is done first changes from run to run on a
