@@ -190,6 +190,9 @@ def _slam(args):
               "runs ...", file=sys.stderr, flush=True)
     precompile.finish(helper, spec.estimator, only=only, idle=_late_imports)
     if only is not None:  # loaded from the cache now; a run whose first frames do not reach one has it
+        if helper is None and precompile.cold() and precompile.signatures(spec.estimator):
+            print(f"compiling the numba kernels of {spec.estimator}: once per install, cached for later runs ...",
+                  file=sys.stderr, flush=True)  # one core: here, before the run
         precompile.prepare(spec.estimator, only)
     # only this estimator's kernels, on this run's own data when it named them; says so when it compiles
     warm_up([spec], announce=True, dataset=ds if only is not None else None)

@@ -175,3 +175,18 @@ def test_a_first_slam_compiles_only_what_its_configuration_calls(tmp_path):
                            timeout=300)
     assert again.returncode == 0, again.stderr
     assert json.loads(again.stdout)["ate_rmse"] == json.loads(r.stdout)["ate_rmse"]
+
+
+def test_a_first_slam_on_one_core_says_it_compiles(tmp_path):
+    """Without a second core nothing is started: the named kernels compile here before the run,
+    and the command says so first."""
+    code = ("import os, sys\nos.cpu_count = lambda: 1\nfrom bench.cli import cli\n"
+            "sys.argv = ['fastslam-bench', 'slam', 'scene_1', '-e', 'fastslam', '-p', 'particles=3', '--max-frames', '8',"
+            " '-o', sys.argv[1]]\ncli()\n")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"), FASTSLAM_BENCH_CACHE=str(tmp_path / "data"))
+    r = subprocess.run([sys.executable, "-c", code, str(tmp_path / "out")], env=env, cwd=ROOT, capture_output=True,
+                       text=True, timeout=900)
+    assert r.returncode == 0, r.stderr
+    assert "compiling the numba kernels of fastslam: once per install" in r.stderr
+    assert "on two cores" not in r.stderr
+    assert not any((tmp_path / "numba").rglob("scoring.gaussian_proposal-*.nbi"))  # named kernels only
