@@ -50,7 +50,7 @@ def test_an_estimator_calls_only_the_kernels_it_names(calls, name, params, senso
     est = ESTIMATORS.create(name, particles=4, **params)
     est.reset(ds.setup(), np.random.default_rng(0))
     named = est.kernels()
-    assert named is not None and set(named) <= set(LISTED) | {"degeneracy.scan_information"}
+    assert named is not None and set(named) <= set(LISTED)
     for f in ds.frames():
         est.step(f)
     est.finish()
