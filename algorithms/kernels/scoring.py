@@ -33,6 +33,7 @@ MODEL_BEAM = 1
 _FAR = 1e30  # 'no occupied cell in the window' (finite: these kernels use fastmath)
 MAX_WINDOW = 16
 FRONT_STEP = 1.4142135623730951  # cells back along the beam to the cell that must be free
+NO_BOUND = -1e300  # score_one's ``bound`` off (finite: fastmath)
 
 
 @njit(cache=True, fastmath=True)  # as it always compiled, inheriting score_one's
@@ -145,12 +146,19 @@ def _nearest_d2(pool, table, p, ci, cj, fx, fy, w, rows, cols, ux, uy, subcell, 
 
 
 @njit(cache=True, fastmath=True)
-def score_one(pool, table, p, x, y, th, ranges, ca, sa, bidx, mp, want_log):
+def score_one(pool, table, p, x, y, th, ranges, ca, sa, bidx, mp, want_log, bound):
     """(log-likelihood, sum of per-beam probabilities, matched beams, valid beams) of one pose.
 
     With ``want_log`` 0.0 the log-likelihood is not computed (returned as 0). It is a float, never
     a bool or a default: every caller then gets the one compiled version (a literal ``False``, a
-    bool variable and an omitted argument were three, each compiled in full)."""
+    bool variable and an omitted argument were three, each compiled in full).
+
+    With ``bound`` above ``NO_BOUND`` the evaluation stops as soon as the score can no longer exceed
+    it, every beam left counted at the largest likelihood a beam can have, and returns -1 valid
+    beams: the log-likelihood is bounded with ``want_log``, the sum of the beams' probabilities
+    without. A hill climb that only needs to know whether a neighbour beats its best skips the rest
+    of a neighbour that cannot (the scores it does finish, and so every move, are unchanged). The
+    stop leaves a margin of 1e-9 of the bound for the rounding of the caller's own comparison."""
     ox, oy, res = mp[OX], mp[OY], mp[RES]
     rows, cols = int(mp[ROWS]), int(mp[COLS])
     max_range, min_range = mp[MAXR], mp[MINR]
@@ -170,7 +178,16 @@ def score_one(pool, table, p, x, y, th, ranges, ca, sa, bidx, mp, want_log):
     valid = 0
     beam = mp[MODEL] == MODEL_BEAM
     want = want_log != 0.0
-    for kk in range(bidx.shape[0]):
+    nb = bidx.shape[0]
+    cut = bound > 0.5 * NO_BOUND
+    lim = bound - 1e-9 * (1.0 + abs(bound))
+    pmax = z_hit + z_rand + (mp[ZSHORT] if beam else 0.0)  # a beam's largest likelihood
+    lpmax = np.log(pmax)
+    # with want_log and pmax <= 1 (no beam can raise the log-likelihood) the stop is a test of the
+    # running product against exp(lim - ll): one comparison a beam, no logarithm
+    by_prod = cut and want and lpmax <= 0.0
+    thr = np.exp(min(lim, 700.0)) if by_prod else 0.0
+    for kk in range(nb):
         k = np.uint64(bidx[kk])  # a valid beam index (unsigned: no negative-index wrap)
         r = ranges[k]
         if r >= max_range or r < min_range or r != r:
@@ -205,7 +222,20 @@ def score_one(pool, table, p, x, y, th, ranges, ca, sa, bidx, mp, want_log):
             if prod < 1e-150:
                 ll += np.log(prod)
                 prod = 1.0
+                if by_prod:
+                    if lim - ll > 700.0:  # exp would overflow: ll alone is far below the bound
+                        return 0.0, 0.0, matched, -1
+                    thr = np.exp(lim - ll)
         sp += pr
+        if cut:
+            if by_prod:
+                if prod < thr:
+                    return 0.0, 0.0, matched, -1
+            elif want:
+                if (kk & 7) == 7 and ll + np.log(prod) + (nb - 1 - kk) * lpmax < lim:
+                    return 0.0, 0.0, matched, -1
+            elif sp + (nb - 1 - kk) * pmax < lim:
+                return 0.0, 0.0, matched, -1
     if want:
         ll += np.log(prod)
     return ll, sp, matched, valid
@@ -222,7 +252,7 @@ def score_poses(pool, table, owners, poses, ranges, ca, sa, bidx, mp, want_log=T
     fr = np.empty(M)
     for m in prange(M):
         a, b, c, v = score_one(pool, table, owners[m], poses[m, 0], poses[m, 1], poses[m, 2],
-                               ranges, ca, sa, bidx, mp, 1.0 if want_log else 0.0)
+                               ranges, ca, sa, bidx, mp, 1.0 if want_log else 0.0, NO_BOUND)
         ll[m] = a
         sp[m] = b
         fr[m] = c / v if v > 0 else 0.0
@@ -280,15 +310,23 @@ def _climb(pool, table, p, bx, by, bt, bl, bm, bv, ranges, ca, sa, use, mp, sxy,
             else:
                 t = _wrap(t - sth)
             xc, yc = _clamp_pose(x, y, lo, hi)
-            a_, l, m, v = score_one(pool, table, p, xc, yc, t, ranges, ca, sa, use, mp, want)
-            tmp[mv] = a_
             if xc != x or yc != y:
                 clamped |= 1 << mv
+            lm = 0.0
             if use_prior:
                 pose[0] = xc
                 pose[1] = yc
                 pose[2] = t
-                l = ll_gain * a_ + log_motion_density(prev_p, pose, rot1, trans, rot2, s_r1, s_t, s_r2)
+                lm = log_motion_density(prev_p, pose, rot1, trans, rot2, s_r1, s_t, s_r2)
+            bound = NO_BOUND  # only whether it beats bl matters, unless the stencil keeps its score
+            if track == 0.0 and bl > 0.5 * NO_BOUND and bl < -0.5 * NO_BOUND:
+                bound = (bl - lm) / ll_gain if use_prior else bl
+            a_, l, m, v = score_one(pool, table, p, xc, yc, t, ranges, ca, sa, use, mp, want, bound)
+            tmp[mv] = a_
+            if v < 0:  # stopped: cannot beat bl
+                continue
+            if use_prior:
+                l = ll_gain * a_ + lm
             if l > bl:
                 bl, bm, bv = l, m, v
                 bx, by, bt = xc, yc, t
@@ -331,7 +369,7 @@ def _levels(pool, table, p, bx, by, bt, ranges, ca, sa, bidx, coarse_bidx, level
         tr = track if last else 0.0
         if lvl == 0 or last or level_mp[lvl, WIN] != level_mp[lvl - 1, WIN]:
             want = 1.0 if (use_prior or tr != 0.0) else 0.0
-            a_, bl, bm, bv = score_one(pool, table, p, bx, by, bt, ranges, ca, sa, use, mp, want)
+            a_, bl, bm, bv = score_one(pool, table, p, bx, by, bt, ranges, ca, sa, use, mp, want, NO_BOUND)
             stencil[6] = a_
             if use_prior:
                 pose[0] = bx
@@ -401,7 +439,7 @@ def scan_match(pool, table, start, ranges, ca, sa, bidx, coarse_bidx, level_mp, 
                                          step_xy, step_th, levels, max_iter, lo, hi, ll_gain, prev[p], pose,
                                          rot1, trans, rot2, s_r1, s_t, s_r2, track, st_a, kn_a, tmp)
         if loop:
-            _, l0, m0, v0 = score_one(pool, table, p, sx, sy, st, ranges, ca, sa, coarse_bidx, loop_mp, 0.0)
+            _, l0, m0, v0 = score_one(pool, table, p, sx, sy, st, ranges, ca, sa, coarse_bidx, loop_mp, 0.0, NO_BOUND)
             if m0 > 0:
                 lx, ly, lt, _, m1, v1 = _climb(pool, table, p, sx, sy, st, l0, m0, v0, ranges, ca, sa, coarse_bidx,
                                                loop_mp, step_xy, step_th, loop_iter, lo, hi, 0.0, prev[p], pose,
@@ -412,8 +450,8 @@ def scan_match(pool, table, start, ranges, ca, sa, bidx, coarse_bidx, level_mp, 
                                                      level_mp, step_xy, step_th, levels, max_iter, lo, hi, ll_gain,
                                                      prev[p], pose, rot1, trans, rot2, s_r1, s_t, s_r2, track,
                                                      st_b, kn_b, tmp2)
-                    _, old_b, mb, _ = score_one(pool, table, p, bx, by, bt, ranges, ca, sa, bidx, fine_old, 0.0)
-                    _, old_c, mc, vc = score_one(pool, table, p, cx, cy, ct, ranges, ca, sa, bidx, fine_old, 0.0)
+                    _, old_b, mb, _ = score_one(pool, table, p, bx, by, bt, ranges, ca, sa, bidx, fine_old, 0.0, NO_BOUND)
+                    _, old_c, mc, vc = score_one(pool, table, p, cx, cy, ct, ranges, ca, sa, bidx, fine_old, 0.0, NO_BOUND)
                     if old_c > old_b and mc >= loop_min_frac * vc and loop_ratio * mb < mc:
                         bx, by, bt, bl, bm, bv = cx, cy, ct, cl, cm, cv
                         for k in range(7):  # element loops: an array-to-array slice assignment costs seconds of compile
@@ -499,7 +537,7 @@ def gaussian_proposal(pool, table, prev, matched, ok, fallback, z_samp, z_new, p
     for p in prange(N):
         if not ok[p]:
             x, y, t = fallback[p, 0], fallback[p, 1], fallback[p, 2]
-            l, _, _, _ = score_one(pool, table, p, x, y, t, ranges, ca, sa, bidx, mp, 1.0)
+            l, _, _, _ = score_one(pool, table, p, x, y, t, ranges, ca, sa, bidx, mp, 1.0, NO_BOUND)
             out[p, 0] = x
             out[p, 1] = y
             out[p, 2] = t
@@ -516,7 +554,7 @@ def gaussian_proposal(pool, table, prev, matched, ok, fallback, z_samp, z_new, p
             samp[k, 0] = x
             samp[k, 1] = y
             samp[k, 2] = t
-            l, _, _, _ = score_one(pool, table, p, x, y, t, ranges, ca, sa, bidx, mp, 1.0)
+            l, _, _, _ = score_one(pool, table, p, x, y, t, ranges, ca, sa, bidx, mp, 1.0, NO_BOUND)
             lm = log_motion_density(prev[p], samp[k], rot1, trans, rot2, s_r1, s_t, s_r2)
             lq = log_q_norm - 0.5 * (z_samp[p, k, 0] ** 2 + z_samp[p, k, 1] ** 2 + z_samp[p, k, 2] ** 2)
             lk[k] = gain * l + lm
@@ -609,7 +647,7 @@ def laplace_proposal(pool, table, prev, matched, ok, fallback, stencil, known, h
     for p in prange(N):
         if not ok[p]:
             x, y, t = fallback[p, 0], fallback[p, 1], fallback[p, 2]
-            l, _, _, _ = score_one(pool, table, p, x, y, t, ranges, ca, sa, bidx, mp, 1.0)
+            l, _, _, _ = score_one(pool, table, p, x, y, t, ranges, ca, sa, bidx, mp, 1.0, NO_BOUND)
             out[p, 0] = x
             out[p, 1] = y
             out[p, 2] = t
@@ -621,7 +659,7 @@ def laplace_proposal(pool, table, prev, matched, ok, fallback, stencil, known, h
         if known[p, 6] != 0.0:
             l0 = stencil[p, 6]
         else:
-            l0, _, _, _ = score_one(pool, table, p, x0, y0, t0, ranges, ca, sa, bidx, mp, 1.0)
+            l0, _, _, _ = score_one(pool, table, p, x0, y0, t0, ranges, ca, sa, bidx, mp, 1.0, NO_BOUND)
         pose[0] = x0
         pose[1] = y0
         pose[2] = t0
@@ -652,7 +690,7 @@ def laplace_proposal(pool, table, prev, matched, ok, fallback, stencil, known, h
                 if known[p, mv] != 0.0:
                     l = stencil[p, mv]
                 else:
-                    l, _, _, _ = score_one(pool, table, p, xc, yc, t, ranges, ca, sa, bidx, mp, 1.0)
+                    l, _, _, _ = score_one(pool, table, p, xc, yc, t, ranges, ca, sa, bidx, mp, 1.0, NO_BOUND)
                 pose[0] = xc
                 pose[1] = yc
                 pose[2] = t

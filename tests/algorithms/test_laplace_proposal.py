@@ -185,7 +185,7 @@ def test_a_match_clamped_at_the_map_edge_leaves_a_finite_stencil_and_proposal():
     assert np.isfinite(stencil[known == 1]).all()
     # one climb at the last level's steps from half a step inside the bounds: its best move is clamped
     x, y = 2.025, 3.025
-    a_, sp, mm, vv = sc.score_one(maps.pool, maps.table, 0, x, y, 0.0, ranges, ca, sa, bidx, mp, 1.0)
+    a_, sp, mm, vv = sc.score_one(maps.pool, maps.table, 0, x, y, 0.0, ranges, ca, sa, bidx, mp, 1.0, sc.NO_BOUND)
     st, kn = np.zeros(7), np.zeros(7)
     st[6] = a_
     out = sc._climb(maps.pool, maps.table, 0, x, y, 0.0, sp, mm, vv, ranges, ca, sa, bidx, mp, 0.0125, 0.00625, 5, lo,
