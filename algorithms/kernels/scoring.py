@@ -155,7 +155,8 @@ def score_one(pool, table, p, x, y, th, ranges, ca, sa, bidx, mp, want_log, boun
 
     With ``bound`` above ``NO_BOUND`` the evaluation stops as soon as the score can no longer exceed
     it, every beam left counted at the largest likelihood a beam can have, and returns -1 valid
-    beams: the log-likelihood is bounded with ``want_log``, the sum of the beams' probabilities
+    beams: the log-likelihood is bounded with ``want_log`` (where a beam's likelihood is at most 1:
+    not the beam model's with its short-reading term over it), the sum of the beams' probabilities
     without. A hill climb that only needs to know whether a neighbour beats its best skips the rest
     of a neighbour that cannot (the scores it does finish, and so every move, are unchanged). The
     stop leaves a margin of 1e-9 of the bound for the rounding of the caller's own comparison."""
@@ -179,14 +180,12 @@ def score_one(pool, table, p, x, y, th, ranges, ca, sa, bidx, mp, want_log, boun
     beam = mp[MODEL] == MODEL_BEAM
     want = want_log != 0.0
     nb = bidx.shape[0]
-    cut = bound > 0.5 * NO_BOUND
-    lim = bound - 1e-9 * (1.0 + abs(bound))
     pmax = z_hit + z_rand + (mp[ZSHORT] if beam else 0.0)  # a beam's largest likelihood
-    lpmax = np.log(pmax)
-    # with want_log and pmax <= 1 (no beam can raise the log-likelihood) the stop is a test of the
-    # running product against exp(lim - ll): one comparison a beam, no logarithm
-    by_prod = cut and want and lpmax <= 0.0
-    thr = np.exp(min(lim, 700.0)) if by_prod else 0.0
+    # the log-likelihood is bounded where no beam can raise it (pmax <= 1): then the stop is a test
+    # of the running product against exp(lim - ll), one comparison a beam and no logarithm
+    cut = bound > 0.5 * NO_BOUND and (not want or pmax <= 1.0)
+    lim = bound - 1e-9 * (1.0 + abs(bound))
+    thr = np.exp(min(lim, 700.0)) if cut and want else 0.0
     for kk in range(nb):
         k = np.uint64(bidx[kk])  # a valid beam index (unsigned: no negative-index wrap)
         r = ranges[k]
@@ -222,17 +221,14 @@ def score_one(pool, table, p, x, y, th, ranges, ca, sa, bidx, mp, want_log, boun
             if prod < 1e-150:
                 ll += np.log(prod)
                 prod = 1.0
-                if by_prod:
+                if cut:
                     if lim - ll > 700.0:  # exp would overflow: ll alone is far below the bound
                         return 0.0, 0.0, matched, -1
                     thr = np.exp(lim - ll)
         sp += pr
         if cut:
-            if by_prod:
+            if want:
                 if prod < thr:
-                    return 0.0, 0.0, matched, -1
-            elif want:
-                if (kk & 7) == 7 and ll + np.log(prod) + (nb - 1 - kk) * lpmax < lim:
                     return 0.0, 0.0, matched, -1
             elif sp + (nb - 1 - kk) * pmax < lim:
                 return 0.0, 0.0, matched, -1
