@@ -81,6 +81,9 @@ def _check_counts(args):
     jobs = getattr(args, "jobs", None)
     if jobs is not None and jobs < 1:
         raise ConfigError(f"--jobs {jobs}: give a number of processes >= 1 (omit it for all cores)")
+    top = getattr(args, "profile", None)
+    if top is not None and top < 1:
+        raise ConfigError(f"--profile {top}: give a number of functions to list >= 1 (--profile alone: 15)")
 
 
 def _check_estimator(name, params):
@@ -196,7 +199,17 @@ def _slam(args):
         precompile.prepare(spec.estimator, only)
     # only this estimator's kernels, on this run's own data when it named them; says so when it compiles
     warm_up([spec], announce=True, dataset=ds if only is not None else None)
-    payload = execute(spec, plugins=plugins, dataset=ds)
+    prof = None
+    if args.profile:
+        import cProfile
+
+        prof = cProfile.Profile()
+        prof.enable()
+    try:
+        payload = execute(spec, plugins=plugins, dataset=ds)
+    finally:
+        if prof is not None:
+            prof.disable()
     rec = payload["record"]
     store = ResultStore(out)
     from bench.run import code_version
@@ -209,6 +222,8 @@ def _slam(args):
             store.write(rid, spec, payload, code=cv)
             if "final" in payload:  # the picture too, before a signal is taken: the run folder is whole
                 png = _run_picture(out / "runs" / rid / "map.png", spec, ds, payload, rec)
+            if prof is not None:
+                prof.dump_stats(out / "runs" / rid / "profile.pstats")
     except KeyboardInterrupt:
         store.remove_own_temporary()
         raise
@@ -224,6 +239,8 @@ def _slam(args):
         print(f"artefacts: {out / 'runs' / rid}")
     if "final" in payload and not args.json:
         print(f"map: {png}")
+    if prof is not None:
+        _print_profile(prof, args.profile, out / "runs" / rid / "profile.pstats", sys.stderr if args.json else sys.stdout)
     if rec["status"] == "failed":
         print(f"fastslam-bench: error: run failed: {rec['error']}", file=sys.stderr)
         return 1
@@ -231,6 +248,49 @@ def _slam(args):
         print(f"fastslam-bench: skipped: {rec['error']}", file=sys.stderr)
         return 1
     return 0
+
+
+def profile_rows(prof, top: int) -> tuple[list, float]:
+    """The ``top`` functions of a cProfile profile by their own time (a numba kernel is one call: its
+    whole time is its own), as rows (name, calls, seconds, share of the whole, ms per call), and the
+    whole profiled time. A function of this project is named by its module path, any other by its
+    file's name; the rest is summed into one row."""
+    import pstats
+    import re
+
+    root = Path(__file__).resolve().parents[2]
+    st = pstats.Stats(prof).stats
+    total = sum(v[2] for v in st.values()) or 1e-12
+    rows = []
+    for (fname, _line, func), (_cc, nc, tt, _ct, _callers) in st.items():
+        where = ""
+        if fname != "~":  # "~": a built-in (its name says what it is)
+            path = Path(fname)
+            try:
+                parts = path.resolve().relative_to(root).with_suffix("").parts
+            except (ValueError, OSError):
+                parts = ()
+            where = ".".join(parts) if parts and parts[0] in ("algorithms", "bench", "scenes") else path.stem
+        rows.append((f"{where}.{func}" if where else re.sub(r" at 0x[0-9a-f]+", "", func), nc, tt))
+    rows.sort(key=lambda r: -r[2])
+    out = [[n, c, t, t / total, 1e3 * t / max(c, 1)] for n, c, t in rows[:top]]
+    rest = rows[top:]
+    if rest:
+        t = sum(r[2] for r in rest)
+        out.append([f"the other {len(rest)} functions", sum(r[1] for r in rest), t, t / total, float("nan")])
+    return out, total
+
+
+def _print_profile(prof, top, path, stream):
+    from tabulate import tabulate
+
+    rows, total = profile_rows(prof, top)
+    print(f"\nwhere the run's {total:.2f} s went (the profiler's own time included; numba kernels are one call "
+          f"each):", file=stream)
+    print(tabulate([[n, c, f"{t:.3f}", f"{100 * s:.1f} %", "" if m != m else f"{m:.3g}"] for n, c, t, s, m in rows],
+                   headers=["function", "calls", "own time (s)", "share", "ms per call"], tablefmt="simple"),
+          file=stream)
+    print(f"profile: {path} (python -m pstats, snakeviz)", file=stream)
 
 
 def _late_imports():
@@ -473,6 +533,9 @@ def add_parsers(sub):
     sp.add_argument("--plugin", action="append", help="a .py file or module that registers estimators/optimisers")
     sp.add_argument("-o", "--output", help="results folder (default results/slam/...)")
     sp.add_argument("--json", action="store_true")
+    sp.add_argument("--profile", type=int, nargs="?", const=15, metavar="TOP",
+                    help="profile the run: print the TOP functions (default 15) by their own time and keep "
+                         "profile.pstats beside the artefacts")
     sp.set_defaults(func=cmd_slam)
 
     sp = sub.add_parser("run", help="run a suite (default: paper) in parallel and render its report")

@@ -266,6 +266,27 @@ def test_slam_and_evaluate_commands(tmp_path, capsys):
     assert {"fastslam", "fastslam-pso", "fastslam-de", "ekf-slam", "kiss-icp", "odometry", "pso", "de", "none"} <= names
 
 
+def test_slam_profile_lists_the_kernels_and_keeps_the_profile(tmp_path, capsys):
+    import pstats
+
+    rc, out, err = run_cli(capsys, "slam", "scene_1", "-e", "fastslam[particles=5]", "--sensor", "sparse", "--max-frames", "30",
+                           "-o", tmp_path / "s", "--profile", "4")
+    assert rc == 0, err
+    import re
+
+    table = out[out.index("where the run's"):].splitlines()[3:]
+    rows = [(ln.split()[0], float(m.group(1))) for ln in table for m in [re.search(r"([\d.]+) %", ln)] if m]
+    assert len(rows) == 5 and table[4].startswith("the other")  # the top 4 and the rest in one row
+    assert "algorithms.kernels.scoring.scan_match" in [n for n, _ in rows[:4]]  # the matcher: a top cost
+    assert sum(sh for _, sh in rows) == pytest.approx(100, abs=0.5)
+    run = next((tmp_path / "s" / "runs").iterdir())
+    st = pstats.Stats(str(run / "profile.pstats")).stats
+    assert any(func == "scan_match" for (_f, _l, func) in st)
+    rc, out, err = run_cli(capsys, "slam", "scene_1", "-e", "odometry", "--profile", "0", "-o", tmp_path / "z")
+    assert rc == 2 and "--profile 0" in err and len(err.strip().splitlines()) == 1  # one line, before any work
+    assert not (tmp_path / "z").exists()
+
+
 def test_cli_plugin_option_registers_a_user_optimiser(tmp_path, capsys):
     rc, out, err = run_cli(capsys, "slam", "scene_1", "-e", "fastslam", "-p", "particles=5", "-p", "optimiser=random-search",
                            "-p", "optimiser.samples=2", "--plugin", ROOT / "examples" / "random_search.py", "--sensor", "sparse",
