@@ -1,6 +1,7 @@
 """Loading a report's input: a results store or a committed report's compact files."""
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +29,7 @@ def collect(source) -> tuple[pd.DataFrame, dict]:
     if df.empty:
         raise BenchError(f"{src}: the results table is empty")
     series = {}
+    truths = {}  # ground truths by content: every estimator's run of a dataset keeps the same file
     for _, r in df.iterrows():
         d = src / "runs" / str(r["run_id"])
         s = {}
@@ -38,7 +40,10 @@ def collect(source) -> tuple[pd.DataFrame, dict]:
             s["t"] = t
             s["traj"] = p.astype(np.float32)
             if (d / "ground_truth.tum").exists():
-                s["gt"] = read_tum(d / "ground_truth.tum")[1].astype(np.float32)
+                key = hashlib.sha256((d / "ground_truth.tum").read_bytes()).digest()
+                if key not in truths:
+                    truths[key] = read_tum(d / "ground_truth.tum")[1].astype(np.float32)
+                s["gt"] = truths[key].copy()
         if (d / "diagnostics.csv").exists():
             diag = pd.read_csv(d / "diagnostics.csv")
             for c in ("ess_frac", "distinct"):

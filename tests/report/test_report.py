@@ -122,6 +122,25 @@ def test_report_regenerates_from_its_own_compact_results(rendered, tmp_path):
     assert again["figures"] == rep["figures"]
 
 
+def test_each_runs_ground_truth_is_its_own_file_read_once_per_content(rendered):
+    """collect() reads a ground truth shared by several runs once: each run still gets the poses
+    of its own file, as an array of its own."""
+    from bench.data.formats import read_tum
+    from bench.report.inputs import collect
+
+    d, _ = rendered
+    _, series = collect(d / "res")
+    with_gt = [rid for rid, s in series.items() if "gt" in s]
+    assert len(with_gt) >= 3
+    for rid in with_gt:
+        own = read_tum(d / "res" / "runs" / rid / "ground_truth.tum")[1].astype(np.float32)
+        assert np.array_equal(series[rid]["gt"], own)
+    a, b = (series[r]["gt"] for r in with_gt[:2])
+    if a.shape == b.shape:
+        a[0, 0] += 1.0
+        assert not np.shares_memory(a, b) and b[0, 0] != a[0, 0]
+
+
 def test_report_cli_on_a_bad_folder(tmp_path, capsys):
     from conftest import run_cli
 
