@@ -69,7 +69,11 @@ class Entry:
         return cfg
 
     def create(self, **params):
-        return self.cls(self.make_config(**params))
+        obj = self.cls(self.make_config(**params))
+        if getattr(self.cls, "Config", None) is not None and not hasattr(obj, "config"):
+            raise RegistryError(f"{self.name}: {self.cls.__name__}.__init__ does not call super().__init__(config); "
+                                "a plugin's parameters are the fields of its Config dataclass, not __init__ arguments")
+        return obj
 
 
 def _coerce(owner, key, value, hint):

@@ -189,6 +189,18 @@ def base_record(spec) -> dict:
     return rec
 
 
+def _check_pose(name, pose, k, T):
+    """An estimator's step must give the pose as three finite numbers: anything else fails the run
+    with the frame it happened at, not a broadcasting error or a NaN deep in the scoring."""
+    shape = np.shape(pose)
+    if shape != (3,):
+        raise ValueError(f"{name}: step() returned an array of shape {shape} at frame {k + 1}/{T}; "
+                         "it must return the pose (x, y, theta)")
+    if not np.isfinite(pose).all():
+        raise FloatingPointError(f"{name}: step() returned a non-finite pose {np.asarray(pose).tolist()} "
+                                 f"at frame {k + 1}/{T}")
+
+
 def _execute(spec, rec, payload, t_start, dataset, memory):
     from algorithms import ESTIMATORS
 
@@ -219,19 +231,19 @@ def _execute(spec, rec, payload, t_start, dataset, memory):
     for k, frame in enumerate(ds.frames()):
         t1 = time.perf_counter()
         c1 = time.process_time()  # the whole process: numba's worker threads included
-        online[k] = est.step(frame)
+        pose = est.step(frame)
         cpu_t[k] = time.process_time() - c1
         step_t[k] = time.perf_counter() - t1
+        _check_pose(spec.estimator, pose, k, T)
+        online[k] = pose
         memory.sample()
         cov = est.covariance()
         covs.append(cov)
-        d = dict(est.diagnostics)
+        d = dict(getattr(est, "diagnostics", None) or {})  # optional (an __init__ that skips the base's)
         d["t_step"] = step_t[k]
         diag_rows.append(d)
         if limit and time.perf_counter() - t_start > limit:
             raise RunTimeout(f"time limit of {limit:g} s reached at frame {k + 1}/{T}")
-    if not np.isfinite(online).all():
-        raise FloatingPointError("estimator returned non-finite poses")
     t1, c1 = time.perf_counter(), time.process_time()
     est.finish()  # work done once at the end of the data (a pose graph's final pass): counted as mapping
     finish_cpu = time.process_time() - c1

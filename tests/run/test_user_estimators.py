@@ -1,0 +1,85 @@
+"""What a user's own estimator gets told when it breaks the interface: one line naming the
+estimator and the frame, not a broadcasting error or a missing attribute deep in the harness."""
+
+import numpy as np
+import pytest
+
+from algorithms import ESTIMATORS, Estimator
+from algorithms.registry import RegistryError
+from bench.run import execute
+from bench.run.specs import DataSpec, RunSpec
+
+
+def _spec(name, frames=12):
+    return RunSpec("t", "t", name, (), DataSpec("scene", "scene_1", "sparse", max_frames=frames), 0)
+
+
+@pytest.fixture
+def register():
+    names = []
+
+    def add(name, step, init=None):
+        attrs = {"reset": lambda self, setup, rng: setattr(self, "k", 0), "step": step}
+        if init is not None:
+            attrs["__init__"] = init
+        ESTIMATORS.add(name, type(name.replace("-", "_"), (Estimator,), attrs), "test estimator")
+        names.append(name)
+        return name
+
+    yield add
+    for n in names:
+        ESTIMATORS.remove(n)
+
+
+def _count(self):
+    self.k += 1
+    return self.k
+
+
+def test_a_step_that_returns_the_wrong_shape_fails_naming_the_frame(register):
+    def step(self, frame):
+        return np.zeros(3) if _count(self) < 4 else np.zeros(2)
+
+    rec = execute(_spec(register("t-short", step)))["record"]
+    assert rec["status"] == "failed"
+    assert "t-short: step() returned an array of shape (2,) at frame 4/12" in rec["error"]
+
+
+def test_a_scalar_pose_is_refused_rather_than_broadcast(register):
+    rec = execute(_spec(register("t-scalar", lambda self, frame: 0.0)))["record"]
+    assert rec["status"] == "failed" and "shape ()" in rec["error"]
+
+
+def test_a_non_finite_pose_fails_naming_the_frame_and_the_pose(register):
+    def step(self, frame):
+        return np.zeros(3) if _count(self) < 7 else np.array([np.nan, 0.0, 0.0])
+
+    rec = execute(_spec(register("t-nan", step)))["record"]
+    assert rec["status"] == "failed"
+    assert "t-nan: step() returned a non-finite pose [nan, 0.0, 0.0] at frame 7/12" in rec["error"]
+
+
+def test_an_init_that_skips_the_base_class_is_a_one_line_error_before_the_run(register):
+    def init(self, bias=0.01):
+        self.bias = bias
+
+    name = register("t-noinit", lambda self, frame: np.zeros(3), init=init)
+    with pytest.raises(RegistryError, match=r"t-noinit: .*does not call super\(\)\.__init__\(config\)"):
+        ESTIMATORS.create(name)
+
+
+def test_an_estimator_without_diagnostics_runs(register):
+    def init(self, config=None):
+        self.config = config  # sets what the harness reads, but not diagnostics
+
+    name = register("t-nodiag", lambda self, frame: np.zeros(3), init=init)
+    rec = execute(_spec(name))["record"]
+    assert rec["status"] == "ok", rec["error"]
+    assert rec["processed_scans"] == 12
+
+
+
+
+def test_a_well_formed_estimator_still_runs(register):
+    rec = execute(_spec(register("t-good", lambda self, frame: np.array([0.0, 0.0, 0.0]))))["record"]
+    assert rec["status"] == "ok", rec["error"]
