@@ -130,15 +130,17 @@ def _plan_cow(table, refcnt, need, free_stack, nfree, src, dst):
 @njit(cache=True, parallel=PARALLEL)
 def _copy_tiles(pool, src, dst, n):
     # element by element: an array assignment compiles numba's shape-mismatch error path (its
-    # string formatting), several seconds of a first run for a copy of known shape
-    C, T1, T2 = pool.shape[1], pool.shape[2], pool.shape[3]
+    # string formatting), several seconds of a first run for a copy of known shape. One flat loop
+    # over a tile's cells and channels (the pool is C-contiguous: a tile is one run of memory)
+    # rather than three nested ones: the same values, a fifth less time (`scene_2`, `fastslam-de`,
+    # 100 particles: 1.44-1.47 -> 1.18-1.21 s of a run's copies).
+    flat = pool.reshape(pool.shape[0], -1)
+    m = flat.shape[1]
     for k in prange(n):
         d = dst[k]
         s = src[k]
-        for c in range(C):
-            for i in range(T1):
-                for j in range(T2):
-                    pool[d, c, i, j] = pool[s, c, i, j]
+        for e in range(m):
+            flat[d, e] = flat[s, e]
 
 
 def assign_cow(pool, table, refcnt, need, free_stack, nfree, total):
