@@ -196,6 +196,32 @@ def weigh_and_resample(logw: np.ndarray, threshold: float, rng: np.random.Genera
     return WeightUpdate(w, ess, best, None, np.arange(n), n, np.log(np.maximum(w, 1e-300)), best)
 
 
+def _check_moved(optimiser, pred, moved, lo, hi):
+    """A pose optimiser's moved swarm must be the swarm's shape, finite, and inside the map where it
+    moved a pose (the map's kernels read a pose's cells unchecked): anything else fails the run in
+    one line naming the optimiser and the member, not a score read from outside the map."""
+    def name():
+        from .optimisers import OPTIMISERS
+
+        return next((e.name for e in OPTIMISERS.entries() if e.cls is type(optimiser)), type(optimiser).__name__)
+
+    if moved.shape != pred.shape:
+        raise ValueError(f"optimiser {name()}: optimise() returned poses of shape {moved.shape} for a swarm of "
+                         f"shape {pred.shape}; it must return one (x, y, theta) per member")
+    bad = ~np.isfinite(moved).all(axis=1)
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise FloatingPointError(f"optimiser {name()}: optimise() returned a non-finite pose for member {k}: "
+                                 f"{moved[k].tolist()}")
+    out = ((moved[:, 0] < lo[0]) | (moved[:, 0] > hi[0]) | (moved[:, 1] < lo[1]) | (moved[:, 1] > hi[1]))
+    out &= (moved[:, :2] != pred[:, :2]).any(axis=1)  # a pose it left where it was may lie anywhere
+    if out.any():
+        k = int(np.flatnonzero(out)[0])
+        raise ValueError(f"optimiser {name()}: optimise() moved member {k} outside the map, to "
+                         f"({moved[k, 0]:.6g}, {moved[k, 1]:.6g}), the map spanning x {lo[0]:g}..{hi[0]:g}, "
+                         f"y {lo[1]:g}..{hi[1]:g}; keep the swarm inside it (algorithms.optimisers.clip_poses)")
+
+
 def optimiser_move(optimiser, pred, fitness, lo, hi, rng, correct_weights=False, prev=None, o0=None, o1=None,
                    alphas=None):
     """The pose-optimiser move both FastSLAM estimators make before their update: move the swarm of
@@ -208,6 +234,7 @@ def optimiser_move(optimiser, pred, fitness, lo, hi, rng, correct_weights=False,
     t1 = time.perf_counter()
     res = optimiser.optimise(pred, fitness, lo, hi, rng)
     moved = np.ascontiguousarray(res.poses, dtype=float)
+    _check_moved(optimiser, pred, moved, lo, hi)
     diag = dict(fit_before_best=float(np.max(res.fitness_before)), fit_before_mean=float(np.mean(res.fitness_before)),
                 fit_after_best=float(np.max(res.fitness_after)), fit_after_mean=float(np.mean(res.fitness_after)),
                 opt_evaluations=res.evaluations, t_optimiser=time.perf_counter() - t1)

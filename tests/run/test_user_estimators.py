@@ -83,3 +83,57 @@ def test_an_estimator_without_diagnostics_runs(register):
 def test_a_well_formed_estimator_still_runs(register):
     rec = execute(_spec(register("t-good", lambda self, frame: np.array([0.0, 0.0, 0.0]))))["record"]
     assert rec["status"] == "ok", rec["error"]
+
+
+# a user's pose optimiser: its moved swarm is checked before the filter reads a map with it
+def _bad_optimiser(mode):
+    from algorithms import OptimiseResult, PoseOptimiser
+
+    class Bad(PoseOptimiser):
+        def optimise(self, poses, fitness, lo, hi, rng):
+            f = np.asarray(fitness(poses), float)
+            p = np.array(poses, float)
+            if mode == "nan":
+                p[3, 1] = np.nan
+            elif mode == "shape":
+                p = p[:, :2]
+            elif mode == "outside":
+                p[2, 0] = hi[0] + 5.0
+            return OptimiseResult(p, f, f, len(p))
+
+    return Bad
+
+
+@pytest.mark.parametrize("mode, message", [
+    ("nan", r"optimiser t-opt-nan: optimise\(\) returned a non-finite pose for member 3"),
+    ("shape", r"optimiser t-opt-shape: optimise\(\) returned poses of shape \(6, 2\) for a swarm of shape \(6, 3\)"),
+    ("outside", r"optimiser t-opt-outside: optimise\(\) moved member 2 outside the map, to \("),
+])
+def test_a_user_optimisers_bad_swarm_fails_the_run_in_one_line(mode, message):
+    import re
+
+    from algorithms import OPTIMISERS
+
+    name = f"t-opt-{mode}"
+    OPTIMISERS.add(name, _bad_optimiser(mode), "test optimiser")
+    try:
+        spec = RunSpec("t", "t", "fastslam", (("optimiser", name), ("particles", 6)),
+                       DataSpec("scene", "scene_1", "sparse", max_frames=8), 0)
+        rec = execute(spec)["record"]
+    finally:
+        OPTIMISERS.remove(name)
+    assert rec["status"] == "failed"
+    assert re.search(message, rec["error"]), rec["error"]
+    assert "\n" not in rec["error"]
+
+
+def test_the_built_in_no_move_may_leave_a_pose_outside_the_map():
+    from algorithms.base import _check_moved
+    from algorithms.optimisers import NoMove
+
+    pred = np.array([[-1.0, 2.0, 0.0], [3.0, 4.0, 0.1]])  # the first outside [0, 10] x [0, 10]
+    _check_moved(NoMove(), pred, pred.copy(), np.array([0.0, 0.0]), np.array([10.0, 10.0]))
+    moved = pred.copy()
+    moved[0, 0] = -2.0  # moved, and still outside: refused
+    with pytest.raises(ValueError, match="NoMove|none"):
+        _check_moved(NoMove(), pred, moved, np.array([0.0, 0.0]), np.array([10.0, 10.0]))
