@@ -107,6 +107,23 @@ def _logodds(p):
     return math.log(p / (1.0 - p))
 
 
+def _check_fitness_call(poses, owners, n):
+    """A pose optimiser's call of the fitness: poses (M, 3), finite, each with an owner particle in
+    0..n-1. Anything else is refused in one line (an owner out of range would read another array's
+    memory as a map)."""
+    if poses.ndim != 2 or poses.shape[1] != 3:
+        raise ValueError(f"fitness(poses, owners): poses of shape {poses.shape}; give (M, 3) poses (x, y, theta)")
+    if owners.shape != (len(poses),):
+        raise ValueError(f"fitness(poses, owners): owners of shape {owners.shape} for {len(poses)} poses; "
+                         "give one owner particle per pose")
+    if len(owners) and (owners.min() < 0 or owners.max() >= n):
+        bad = int(owners[(owners < 0) | (owners >= n)][0])
+        raise IndexError(f"fitness(poses, owners): owner {bad} is not a particle (0..{n - 1})")
+    if not np.isfinite(poses).all():
+        k = int(np.flatnonzero(~np.isfinite(poses).all(axis=1))[0])
+        raise FloatingPointError(f"fitness(poses, owners): a non-finite pose (row {k}: {poses[k].tolist()})")
+
+
 @ESTIMATORS.register("fastslam", "grid FastSLAM 2.0: scan matching, Gaussian proposal, adaptive resampling, best particle")
 class GridFastSLAM(Estimator):
     needs = frozenset({"scan", "odometry"})
@@ -371,6 +388,7 @@ class GridFastSLAM(Estimator):
         def f(poses, owners=None):
             poses = np.ascontiguousarray(poses, dtype=float)
             owners = np.arange(len(poses), dtype=np.int64) if owners is None else np.asarray(owners, dtype=np.int64)
+            _check_fitness_call(poses, owners, maps.n)  # the kernels read a particle's map unchecked
             ll, sp, _ = sc.score_poses(maps.pool, maps.table, owners, poses, ranges, self.ca, self.sa, self.bidx, self.mp,
                                        not use_sum)
             return sp if use_sum else ll

@@ -137,3 +137,30 @@ def test_the_built_in_no_move_may_leave_a_pose_outside_the_map():
     moved[0, 0] = -2.0  # moved, and still outside: refused
     with pytest.raises(ValueError, match="NoMove|none"):
         _check_moved(NoMove(), pred, moved, np.array([0.0, 0.0]), np.array([10.0, 10.0]))
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda fit, p: fit(p, np.full(len(p), 99)), r"owner 99 is not a particle \(0\.\.5\)"),
+    (lambda fit, p: fit(p, np.zeros(2, dtype=int)), r"owners of shape \(2,\) for 6 poses"),
+    (lambda fit, p: fit(p[:, :2]), r"poses of shape \(6, 2\)"),
+    (lambda fit, p: fit(np.where(np.arange(6)[:, None] == 4, np.nan, p)), r"a non-finite pose \(row 4"),
+])
+def test_a_bad_call_of_the_fitness_is_refused_in_one_line(call, message):
+    import re
+
+    from algorithms import OPTIMISERS, OptimiseResult, PoseOptimiser
+
+    class Caller(PoseOptimiser):
+        def optimise(self, poses, fitness, lo, hi, rng):
+            f = call(fitness, np.array(poses, float))
+            return OptimiseResult(np.array(poses, float), f, f, len(poses))
+
+    OPTIMISERS.add("t-opt-call", Caller, "test optimiser")
+    try:
+        spec = RunSpec("t", "t", "fastslam", (("optimiser", "t-opt-call"), ("particles", 6)),
+                       DataSpec("scene", "scene_1", "sparse", max_frames=8), 0)
+        rec = execute(spec)["record"]
+    finally:
+        OPTIMISERS.remove("t-opt-call")
+    assert rec["status"] == "failed"
+    assert re.search(message, rec["error"]), rec["error"]
