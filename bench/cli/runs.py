@@ -429,6 +429,14 @@ def cmd_evaluate(args):
     def traj(f):  # a TUM file, or a bag: a SLAM system's /tf (map -> odom -> base) or a /ground_truth topic
         return read_bag_trajectory(f) if is_bag(Path(f)) else read_tum(f)
 
+    if bool(args.ref_map) != bool(args.est_map):
+        raise ConfigError("--ref-map and --est-map: give both (the map IoU compares the two), or neither")
+    if args.delta_unit == "frames" and not (args.delta >= 1 and float(args.delta).is_integer()):
+        raise ConfigError(f"--delta {args.delta:g}: give a whole number of frames >= 1 (or --delta-unit m)")
+    if args.delta_unit == "m" and not args.delta > 0:
+        raise ConfigError(f"--delta {args.delta:g}: give metres > 0")
+    if not args.max_diff >= 0:
+        raise ConfigError(f"--max-diff {args.max_diff:g}: give seconds >= 0")
     t_ref, ref = traj(args.reference)
     t_est, est = traj(args.estimate)
     i, j = _associate(t_ref, t_est, args.max_diff)
@@ -554,15 +562,19 @@ def add_parsers(sub):
     sp.set_defaults(func=cmd_run)
 
     sp = sub.add_parser("evaluate", help="score an estimated trajectory (TUM, or a bag: its /tf map -> odom -> base, or /ground_truth) and map against a reference, like evo_ape / evo_rpe")
-    sp.add_argument("reference")
-    sp.add_argument("estimate")
-    sp.add_argument("--align", choices=["none", "se2"], default="se2")
-    sp.add_argument("--delta", type=float, default=1)
-    sp.add_argument("--delta-unit", choices=["frames", "m"], default="frames")
-    sp.add_argument("--max-diff", type=float, default=0.01, help="timestamp association tolerance (s)")
-    sp.add_argument("--ref-map", help="reference map YAML (map_server)")
-    sp.add_argument("--est-map", help="estimated map YAML")
-    sp.add_argument("--json", action="store_true")
+    sp.add_argument("reference", help="the reference trajectory: a TUM file, or a bag (its /ground_truth or /tf)")
+    sp.add_argument("estimate", help="the estimated trajectory: a TUM file, or a bag (its /tf map -> odom -> base)")
+    sp.add_argument("--align", choices=["none", "se2"], default="se2",
+                    help="se2 (default): the best rigid motion of the estimate onto the reference first (as evo's "
+                         "--align); none: compared as they are (both in the map frame)")
+    sp.add_argument("--delta", type=float, default=1,
+                    help="the RPE's step: a whole number of frames, or metres of travel with --delta-unit m (default 1)")
+    sp.add_argument("--delta-unit", choices=["frames", "m"], default="frames", help="the unit of --delta (default frames)")
+    sp.add_argument("--max-diff", type=float, default=0.01,
+                    help="timestamp association tolerance (s): poses further apart are not paired (default 0.01)")
+    sp.add_argument("--ref-map", help="reference map YAML (map_server); with --est-map: the map IoU too")
+    sp.add_argument("--est-map", help="estimated map YAML, of the same geometry as --ref-map")
+    sp.add_argument("--json", action="store_true", help="print the figures as JSON")
     sp.set_defaults(func=cmd_evaluate)
 
     sp = sub.add_parser("report", help="render the Markdown + HTML report of a results folder")

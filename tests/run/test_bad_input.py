@@ -231,3 +231,18 @@ def test_a_suite_naming_a_missing_log_or_a_folder(tmp_path, capsys):
         p = tmp_path / "s.toml"
         p.write_text(f'name = "s"\n[[experiment]]\nname = "e"\nlogs = ["{ref}"]\nestimators = ["odometry"]\n')
         one_line_error(capsys, "run", p, "-o", tmp_path / "r", match=[str(p), "experiment[0].logs", ref])
+
+
+@pytest.mark.parametrize("extra, match", [
+    (["--ref-map", "ref.yaml"], ["--ref-map and --est-map", "give both"]),
+    (["--delta", "0.5"], ["--delta 0.5", "whole number of frames"]),
+    (["--delta", "0"], ["--delta 0", "whole number of frames"]),
+    (["--delta", "-1", "--delta-unit", "m"], ["--delta -1", "metres > 0"]),
+    (["--max-diff", "-0.1"], ["--max-diff -0.1", "seconds >= 0"]),
+])
+def test_evaluate_refuses_options_that_would_mislead_in_one_line(tmp_path, capsys, extra, match):
+    ref = tmp_path / "ref.tum"
+    ref.write_text("0 0 0 0 0 0 0 1\n1 1 0 0 0 0 0 1\n2 2 0 0 0 0 0 1\n")
+    one_line_error(capsys, "evaluate", ref, ref, *extra, match=match)
+    rc, out, _ = run_cli(capsys, "evaluate", ref, ref, "--delta", "2", "--json")  # a whole number given as 2
+    assert rc == 0 and __import__("json").loads(out)["rpe_translation"]["delta"] == 2
