@@ -49,6 +49,7 @@ def cmd_scenes(args):
 def cmd_simulate(args):
     from bench.data.simulate import dataset_for, simulate
 
+    _load_plugins(args)
     if args.output:
         check_writable(Path(args.output).parent, "output folder")
     ds = simulate(args.scene, seed=args.seed, sensor=args.sensor, noise=args.noise, odom_noise=args.odom_noise) if args.no_cache \
@@ -140,8 +141,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fastslam-bench", description="Benchmark harness for 2D LiDAR SLAM (FastSLAM, FastSLAM-PSO, FastSLAM-DE and baselines).")
     sub = p.add_subparsers(dest="command", required=True)
 
-    def data_opts(sp):
-        bag_opts(sp)
+    def data_opts(sp, bags=True):
+        if bags:  # a command that reads a recorded dataset (simulate makes one from a scene)
+            bag_opts(sp)
         sp.add_argument("--plugin", action="append", help="a .py file or module that registers more (a dataset reader, ...)")
         sp.add_argument("--seed", type=int, default=0, help="simulation seed (default 0)")
         sp.add_argument("--sensor", default=None, help="sensor profile (default: the scene's; see 'fastslam-bench sensors')")
@@ -157,7 +159,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("simulate", help="simulate a dataset from a scene")
     sp.add_argument("scene", help="scene name or path to a scene .toml")
-    data_opts(sp)
+    data_opts(sp, bags=False)
     sp.add_argument("--odom-noise", type=float, default=1.0, help="scale of the odometry noise (0 = exact odometry)")
     sp.add_argument("--no-cache", action="store_true", help="do not read or write datasets/cache")
     sp.add_argument("-o", "--output", help="output file: .npz dataset (default) or .log / .log.gz CARMEN log")
