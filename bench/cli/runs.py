@@ -374,6 +374,7 @@ def cmd_run(args):
     print(f"done: {summary['ok']} ok, {summary['failed']} failed, {summary['timeout']} timed out, "
           f"{summary['skipped']} skipped{retried}, {already}", file=sys.stderr)
     df = load_results(out)
+    _print_failures(df, out)
     if not args.quiet:
         _print_summary(df)
     if not args.no_report:
@@ -390,6 +391,22 @@ def cmd_run(args):
               f"fetch {'them' if len(gone) > 1 else 'it'} with `fastslam-bench data fetch {' '.join(gone)}` where there is "
               f"a network, or set {ENV_MIRROR} to a mirror, then run again", file=sys.stderr)
     return 0
+
+
+def _print_failures(df, out, show: int = 5):
+    """Which runs of the folder failed or timed out, and why: the first ``show`` on stderr, one line
+    each with where its traceback is, then how many more."""
+    if df.empty or "status" not in df:
+        return
+    bad = df[df["status"].isin(("failed", "timeout", "damaged"))]
+    for _, r in bad.head(show).iterrows():
+        tb = Path(out) / "runs" / str(r.get("run_id")) / "traceback.txt"
+        where = f" (traceback: {tb})" if tb.exists() else ""
+        err = str(r.get("error") or "").splitlines()[0][:300] if r.get("error") else r["status"]
+        print(f"{r['status']}: {r['run']} on {r['dataset']}, seed {r['seed']}: {err}{where}", file=sys.stderr)
+    if len(bad) > show:
+        print(f"... and {len(bad) - show} more {'is' if len(bad) - show == 1 else 'are'} failed or timed out "
+              f"(the error column of the report's results.csv)", file=sys.stderr)
 
 
 def _print_summary(df):

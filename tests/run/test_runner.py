@@ -596,3 +596,16 @@ def test_the_warm_up_runs_no_warm_params_that_the_run_sets_itself(monkeypatch):
     data = DataSpec("scene", "scene_1", "sparse", max_frames=5)
     R.warm_up([RunSpec("t", "t", "fastslam", (("proposal_fit", "samples"),), data, 0)])
     assert made == [("fastslam", {"proposal_fit": "samples", "particles": 4})]
+
+
+def test_run_says_which_runs_failed_and_why(tmp_path, capsys):
+    p = tmp_path / "f.toml"
+    p.write_text(TINY.replace('["fastslam", "fastslam-pso", "odometry", "ekf-slam"]', '["odometry", "test-failing"]')
+                 .replace("params = { particles = [4, 6] }\n", ""))
+    rc, out, err = run_cli(capsys, "run", p, "-o", tmp_path / "res", "--no-report", "-j", "1", "--plugin", PLUGIN)
+    assert rc == 0, err
+    lines = [ln for ln in err.splitlines() if ln.startswith("failed: ")]
+    assert len(lines) == 2, err  # both seeds
+    assert all("test-failing on scene_1, seed" in ln and "RuntimeError: deliberate failure for the test" in ln
+               and "traceback.txt" in ln for ln in lines)
+    assert not [ln for ln in err.splitlines() if ln.startswith("failed: odometry")]
