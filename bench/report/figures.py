@@ -7,7 +7,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from bench.report.selection import _n, _pick, _scene_of, _sweep, _time_col
+from bench.report.selection import _n, _pick, _scene_of, _sweep, _time_col, conditions
 from bench.report.stats import _level, mean_ci
 from bench.report.style import ESTIMATORS_ORDER, FASTSLAM_VARIANTS, REAL_ESTIMATORS, colour, label
 
@@ -37,7 +37,9 @@ def fig_maps_and_paths(doc, df, series, scene, num):
         g = s.get("gt", gt)
         ax.plot(g[:, 0], g[:, 1], "--", color="black", lw=0.9, label="ground truth")
         ax.plot(s["traj"][:, 0], s["traj"][:, 1], "-", color="tab:green", lw=1.3, label="estimate")
-        ax.set_title(f"{label(e)} (N={_n(r)}, seed {int(r['seed'])})\nATE {r['ate_rmse']:.3f} m", fontsize=9)
+        cond = conditions(df, scene, e, r)
+        ax.set_title(f"{label(e)} (N={_n(r)}, seed {int(r['seed'])})\n{cond + ': ' if cond else ''}ATE "
+                     f"{r['ate_rmse']:.3f} m", fontsize=9)
     axes[0][1].legend(loc="best", fontsize=7)
     doc.fig(fig, f"fig{num}_{scene}_maps", f"Figure {num}: {scene}: maps and trajectories (estimate green, ground truth dashed) "
                                           "of FastSLAM, FastSLAM-PSO and FastSLAM-DE")
@@ -66,7 +68,9 @@ def fig_xy(doc, df, series, scene, num):
     for ax in axes[1]:
         ax.set_xlabel("time (s)")
     axes[0][0].legend(fontsize=7)
-    doc.fig(fig, f"fig{num}_{scene}_xy", f"Figure {num}: {scene}: X and Y over time against the ground truth, and their deviation")
+    cond = conditions(df, scene, rows[0][0], rows[0][1])
+    doc.fig(fig, f"fig{num}_{scene}_xy", f"Figure {num}: {scene}: X and Y over time against the ground truth, and their deviation"
+            + (f" ({cond}, seed {int(rows[0][1]['seed'])})" if cond else ""))
 
 
 def fig_sweep_deviation(doc, df, scene, num):

@@ -27,7 +27,22 @@ def _pick(df, scene, est, experiment="main", seed=None):
         return None
     seed = d["seed"].min() if seed is None else seed
     d = d[d["seed"] == seed]
-    return d.iloc[0] if len(d) else None
+    if not len(d):
+        return None
+    # several runs left (a suite of several sensors, as the noise suite): the first by name, not by
+    # run id (a hash of the code version, so the pick changed whenever the code did)
+    keys = [k for k in ("experiment", "sensor", "noise", "run", "run_id") if k in d]
+    return d.sort_values(keys, kind="stable", key=lambda c: c.astype(str)).iloc[0]
+
+
+def conditions(df, scene, est, row) -> str:
+    """The sensor and noise of ``row`` when the results hold ``est`` on ``scene`` under several (a
+    figure's title then says which it shows), else ''."""
+    d = df[(df["dataset"] == scene) & (df["estimator"] == est) & (df["status"] == "ok")]
+    cols = [k for k in ("sensor", "noise") if k in d]
+    if not cols or len(d[cols].astype(str).drop_duplicates()) < 2:
+        return ""
+    return ", ".join(f"{row[k]} {k}" for k in cols if str(row.get(k, "")) not in ("", "nan", "None"))
 
 
 def _n(r):

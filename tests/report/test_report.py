@@ -378,3 +378,19 @@ def test_graph_slam_is_a_reference_row_in_the_tables_and_in_no_claim():
     assert "graph-slam" + REFERENCE_NOTE in runs and "fastslam" in runs and "fastslam" + REFERENCE_NOTE not in runs
     c = claims(df)
     assert not c.astype(str).apply(lambda col: col.str.contains("graph", case=False)).any().any()
+
+
+def test_a_figures_run_is_picked_by_name_not_by_run_id_and_its_conditions_said():
+    from bench.report.selection import _pick, conditions
+
+    base = {"dataset": "scene_1", "estimator": "fastslam-pso", "status": "ok", "experiment": "x", "seed": 0,
+            "noise": "gaussian:1", "run": "fastslam-pso"}
+    rows = [{**base, "sensor": "reference", "run_id": "0a"}, {**base, "sensor": "lidar-2d", "run_id": "ff"}]
+    for order in (rows, rows[::-1]):  # the run ids sort the other way from the sensors' names
+        r = _pick(pd.DataFrame(order), "scene_1", "fastslam-pso")
+        assert r["sensor"] == "lidar-2d" and r["run_id"] == "ff"
+    df = pd.DataFrame(rows)
+    assert conditions(df, "scene_1", "fastslam-pso", _pick(df, "scene_1", "fastslam-pso")) == \
+        "lidar-2d sensor, gaussian:1 noise"
+    one = pd.DataFrame(rows[:1])  # one sensor and noise: the title needs no more
+    assert conditions(one, "scene_1", "fastslam-pso", _pick(one, "scene_1", "fastslam-pso")) == ""
