@@ -534,8 +534,6 @@ class GraphSLAM(Estimator):
         of its tiles plus that margin: (row, column of the crop's first cell, near, coarse)."""
         if s.masks is not None:
             return s.masks or None
-        from scipy import ndimage
-
         from .kernels import loopsearch as ls
         from .kernels.tilemap import TILE
 
@@ -556,10 +554,8 @@ class GraphSLAM(Estimator):
         if not occ.any():
             s.masks = ()
             return None
-        k = int(math.ceil(hit))
-        di, dj = np.mgrid[-k:k + 1, -k:k + 1]
-        near = ndimage.binary_dilation(occ, structure=di * di + dj * dj <= hit * hit).astype(np.uint8)
-        coarse = ndimage.maximum_filter(occ, size=2 * grow + 1, mode="constant")
+        near = ls.dilate_disk(occ, hit)
+        coarse = ls.dilate_square(occ, grow)
         s.masks = (i0, j0, near, coarse)
         return s.masks
 

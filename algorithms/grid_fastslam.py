@@ -418,8 +418,6 @@ class GridFastSLAM(Estimator):
         particles share the old map and sit close together) and match each again, to its old cells
         only (the map it made since is the drifted one): returns (matched poses, matched-beam
         fractions), or None."""
-        from scipy import ndimage
-
         from .kernels import loopsearch as ls
         from .kernels import scoring as sc
 
@@ -460,17 +458,15 @@ class GridFastSLAM(Estimator):
         old = ls.old_mask(pool, table, b, pi - big, pj - big, 2 * big + 1, 2 * big + 1, rows, cols, oldest)
         if not old.any():
             return None
-        coarse = ndimage.maximum_filter(old, size=2 * grow + 1, mode="constant")
+        coarse = ls.dilate_square(old, grow)
         bound = ls.correlate(coarse, pi - big, pj - big, ox, oy, res, x, y, th, ranges, self.ca, self.sa, self.bidx,
                              mp[sc.MAXR], mp[sc.MINR], -(-reach // K), K, K * step, -(-turns // K))
         if bound.max() < need:
             return None
         m = big - half
-        old = old[m:-m, m:-m]
+        old = np.ascontiguousarray(old[m:-m, m:-m])
         i0, j0 = pi - half, pj - half
-        k = int(math.ceil(hit))
-        di, dj = np.mgrid[-k:k + 1, -k:k + 1]
-        near = ndimage.binary_dilation(old, structure=di * di + dj * dj <= hit * hit).astype(np.uint8)
+        near = ls.dilate_disk(old, hit)
         # the fine counts where the bound says a pose can still be accepted or can still spoil the
         # best one's uniqueness (correlate_bounded: the same decision as the full search)
         floor = need - c.loop_unique * full

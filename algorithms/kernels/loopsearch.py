@@ -13,6 +13,9 @@ scored by how many beam end points fall within ``hit`` of a cell first hit long 
 - ``recent_only``: how many of a pose's beams end near an occupied cell of the particle's map but
   near no old one: what only the map made since ``oldest`` explains.
 - ``correlate``: hit counts of every (turn, row shift, column shift) of a scan over a near-mask.
+- ``dilate_square`` / ``dilate_disk``: a 0/1 mask grown by a square or a disk of cells (what
+  ``scipy.ndimage.maximum_filter`` / ``binary_dilation`` give, the same cells, without their
+  per-call generality: one pass of running counts, or the disk written around each set cell).
 """
 from __future__ import annotations
 
@@ -29,19 +32,77 @@ def old_mask(pool, table, p, i0, j0, h, w, rows, cols, oldest):
     """uint8 (h, w): 1 where cell (i0 + a, j0 + b) of particle p is occupied and was first hit at a
     stamp below ``oldest``; cells outside the map are 0."""
     out = np.zeros((h, w), dtype=np.uint8)
+    b0 = max(0, -j0)
+    b1 = min(w, cols - j0)
     for a in prange(h):
         i = i0 + a
         if i < 0 or i >= rows:
             continue
-        for b in range(w):
+        li = i & TILE_MASK
+        b = b0
+        while b < b1:  # tile by tile along the row: the shared unknown tile (0) holds no cell
             j = j0 + b
-            if j < 0 or j >= cols:
-                continue
             t = table[p, i >> TILE_SHIFT, j >> TILE_SHIFT]
-            li = i & TILE_MASK
-            lj = j & TILE_MASK
-            if pool[t, LOGODDS, li, lj] > 0 and pool[t, STAMP, li, lj] < oldest:
-                out[a, b] = 1
+            end = min(b1, b + (TILE_MASK + 1) - (j & TILE_MASK))
+            if t != 0:
+                for bb in range(b, end):
+                    lj = (j0 + bb) & TILE_MASK
+                    if pool[t, LOGODDS, li, lj] > 0 and pool[t, STAMP, li, lj] < oldest:
+                        out[a, bb] = 1
+            b = end
+    return out
+
+
+@njit(cache=True)
+def dilate_square(mask, r):
+    """uint8 (h, w): 1 where a set cell of the 0/1 ``mask`` lies within ``r`` cells in both axes,
+    cells outside the mask unset (``scipy.ndimage.maximum_filter(mask, size=2 * r + 1,
+    mode="constant")``): running counts of set cells along each row, then down each column."""
+    h, w = mask.shape
+    rows = np.zeros((h, w), dtype=np.uint8)
+    for i in range(h):
+        n = 0
+        for j in range(min(r, w)):
+            n += mask[i, j] != 0
+        for j in range(w):
+            if j + r < w:
+                n += mask[i, j + r] != 0
+            if j - r - 1 >= 0:
+                n -= mask[i, j - r - 1] != 0
+            rows[i, j] = 1 if n > 0 else 0
+    out = np.zeros((h, w), dtype=np.uint8)
+    cnt = np.zeros(w, dtype=np.int64)
+    for i in range(min(r, h)):
+        for j in range(w):
+            cnt[j] += rows[i, j]
+    for i in range(h):
+        if i + r < h:
+            for j in range(w):
+                cnt[j] += rows[i + r, j]
+        if i - r - 1 >= 0:
+            for j in range(w):
+                cnt[j] -= rows[i - r - 1, j]
+        for j in range(w):
+            out[i, j] = 1 if cnt[j] > 0 else 0
+    return out
+
+
+@njit(cache=True)
+def dilate_disk(mask, hit):
+    """uint8 (h, w): 1 within ``hit`` cells, centre to centre, of a set cell of the 0/1 ``mask``
+    (``scipy.ndimage.binary_dilation`` by the structure ``di^2 + dj^2 <= hit^2``, borders unset)."""
+    h, w = mask.shape
+    k = int(np.ceil(hit))
+    h2 = hit * hit
+    out = np.zeros((h, w), dtype=np.uint8)
+    for i in range(h):
+        for j in range(w):
+            if mask[i, j] == 0:
+                continue
+            for a in range(max(-k, -i), min(k, h - 1 - i) + 1):
+                for b in range(max(-k, -j), min(k, w - 1 - j) + 1):
+                    if a * a + b * b <= h2:
+                        out[i + a, j + b] = 1
     return out
 
 

@@ -82,6 +82,49 @@ def test_old_mask_and_old_fraction_follow_their_definitions(seed, oldest, hit):
     assert counts[2, 3, 3] == n
 
 
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(1.0, 9.0))
+def test_old_mask_skips_the_unknown_tile_and_reads_every_owned_one(seed, oldest):
+    """``old_mask`` walks a row tile by tile and skips the shared unknown tile: with some tiles
+    unknown (never written) and crops that start and end inside tiles, on and off the map, it
+    still gives the old cells of the dense definition."""
+    rng = np.random.default_rng(seed)
+    maps, occ, stamp = _random_maps(rng)
+    rows, cols = occ.shape
+    unknown = rng.random(maps.table[0].shape) < 0.4
+    maps.table[0][unknown] = 0
+    old = occ & (stamp < oldest)
+    for ti, tj in np.argwhere(unknown):
+        old[ti * 16:(ti + 1) * 16, tj * 16:(tj + 1) * 16] = False
+    for i0, j0, h, w in [(-5, 7, 60, 90), (3, -21, 50, 40), (0, 0, rows, cols), (17, 33, 9, 1), (-3, cols - 2, 8, 5),
+                         (2, cols + 4, 5, 5), (rows, 0, 3, 3)]:
+        crop = ls.old_mask(maps.pool, maps.table, 0, i0, j0, h, w, rows, cols, oldest)
+        ii, jj = np.mgrid[i0:i0 + h, j0:j0 + w]
+        inside = (ii >= 0) & (ii < rows) & (jj >= 0) & (jj < cols)
+        expect = np.zeros((h, w), dtype=bool)
+        expect[inside] = old[ii[inside], jj[inside]]
+        np.testing.assert_array_equal(crop.astype(bool), expect, err_msg=str((i0, j0, h, w)))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 40), st.integers(1, 40), st.sampled_from([0.0, 0.02, 0.2, 0.9]),
+       st.integers(0, 15), st.floats(0.3, 4.5))
+def test_the_dilations_are_scipys(seed, h, w, density, r, hit):
+    """``dilate_square`` and ``dilate_disk`` give the cells scipy's maximum filter and binary
+    dilation give (the loop search used those before), borders and an empty mask included."""
+    rng = np.random.default_rng(seed)
+    mask = (rng.random((h, w)) < density).astype(np.uint8)
+    sq = ls.dilate_square(mask, r)
+    assert sq.dtype == np.uint8
+    np.testing.assert_array_equal(sq, ndimage.maximum_filter(mask, size=2 * r + 1, mode="constant"))
+    k = math.ceil(hit)
+    di, dj = np.mgrid[-k:k + 1, -k:k + 1]
+    expect = ndimage.binary_dilation(mask, structure=di * di + dj * dj <= hit * hit).astype(np.uint8)
+    disk = ls.dilate_disk(mask, hit)
+    assert disk.dtype == np.uint8
+    np.testing.assert_array_equal(disk, expect)
+
+
 @settings(max_examples=15, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.integers(1, 3))
 def test_correlate_counts_the_end_points_of_every_shifted_and_turned_scan(seed, stride):
