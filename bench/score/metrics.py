@@ -15,7 +15,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.ndimage import binary_dilation
 
 from algorithms.types import se2_between, wrap_angle
 
@@ -158,6 +157,8 @@ def map_iou(est_prob: np.ndarray, gt_occ: np.ndarray, threshold: float = 0.5, to
         inter = np.sum(est & gt)
         union = np.sum(est | gt)
         return float(inter / union) if union else float("nan")
+    from scipy.ndimage import binary_dilation  # here: a run without a reference map never loads scipy.ndimage (0.3 s)
+
     st = np.ones((3, 3), bool)
     gt_d = binary_dilation(gt, st, iterations=tolerance)
     est_d = binary_dilation(est, st, iterations=tolerance)
