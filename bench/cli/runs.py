@@ -294,11 +294,9 @@ def _print_profile(prof, top, path, stream):
 
 
 def _late_imports():
-    """What scoring a run's map (scipy.ndimage, for the IoU's tolerance), storing it (pandas, for
-    its diagnostics) and drawing its map (matplotlib) import: done while a first run waits for its
-    helper."""
+    """What storing a run (pandas, for its diagnostics) and drawing its map (matplotlib) import:
+    done while a first run waits for its helper."""
     import pandas  # noqa: F401
-    import scipy.ndimage  # noqa: F401
 
     import bench.report.plots  # noqa: F401
 

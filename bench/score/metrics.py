@@ -142,6 +142,23 @@ def surface(occ: np.ndarray) -> np.ndarray:
     return occ & nb
 
 
+def grow_square(mask: np.ndarray, k: int) -> np.ndarray:
+    """The boolean grid ``mask`` grown by k cells in the 8-neighbourhood: set where a set cell lies
+    within k cells along both axes (cells beyond the grid count as unset). The cells of
+    ``scipy.ndimage.binary_dilation(mask, np.ones((3, 3)), iterations=k)``, by 4k shifted ORs of
+    whole rows and columns (no scipy.ndimage to import: 0.3 s on a run's critical path)."""
+    m = np.asarray(mask, bool)
+    rows = m.copy()
+    for s in range(1, min(int(k), m.shape[0] - 1) + 1):
+        rows[s:] |= m[:-s]
+        rows[:-s] |= m[s:]
+    out = rows.copy()
+    for s in range(1, min(int(k), m.shape[1] - 1) + 1):
+        out[:, s:] |= rows[:, :-s]
+        out[:, :-s] |= rows[:, s:]
+    return out
+
+
 def map_iou(est_prob: np.ndarray, gt_occ: np.ndarray, threshold: float = 0.5, tolerance: int = 0,
             gt_surface: bool = True) -> float:
     """IoU of occupied cells (probability > threshold) against the ground truth's occupied cells
@@ -157,11 +174,8 @@ def map_iou(est_prob: np.ndarray, gt_occ: np.ndarray, threshold: float = 0.5, to
         inter = np.sum(est & gt)
         union = np.sum(est | gt)
         return float(inter / union) if union else float("nan")
-    from scipy.ndimage import binary_dilation  # here: a run without a reference map never loads scipy.ndimage (0.3 s)
-
-    st = np.ones((3, 3), bool)
-    gt_d = binary_dilation(gt, st, iterations=tolerance)
-    est_d = binary_dilation(est, st, iterations=tolerance)
+    gt_d = grow_square(gt, tolerance)
+    est_d = grow_square(est, tolerance)
     tp = np.sum(est & gt_d)
     fp = np.sum(est & ~gt_d)
     fn = np.sum(gt & ~est_d)

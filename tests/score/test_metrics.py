@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from bench.score.metrics import ate, landmark_rmse, map_iou, nees, relation_error, rpe, surface
+from bench.score.metrics import ate, grow_square, landmark_rmse, map_iou, nees, relation_error, rpe, surface
 
 
 def random_traj(rng, n=200):
@@ -82,6 +82,19 @@ def test_ate_is_zero_for_a_rigidly_moved_copy():
     moved = np.column_stack([c * ref[:, 0] - s * ref[:, 1] + 3, s * ref[:, 0] + c * ref[:, 1], ref[:, 2] + 1.0])
     assert ate(ref, moved).stats["max"] < 1e-9
     assert ate(ref, moved, alignment="none").stats["min"] > 0.1
+
+
+@settings(max_examples=80, deadline=None)
+@given(h=st.integers(1, 14), w=st.integers(1, 14), k=st.integers(1, 20), density=st.floats(0.0, 1.0),
+       seed=st.integers(0, 2**32 - 1))
+def test_the_iou_tolerance_grows_the_cells_scipy_grows(h, w, k, density, seed):
+    from scipy.ndimage import binary_dilation
+
+    mask = np.random.default_rng(seed).random((h, w)) < density
+    expect = binary_dilation(mask, np.ones((3, 3), bool), iterations=k)
+    got = grow_square(mask, k)
+    assert got.dtype == bool and got.shape == mask.shape
+    np.testing.assert_array_equal(got, expect)
 
 
 def test_iou_on_hand_made_grids():
