@@ -71,6 +71,18 @@ class Estimator:
     def step(self, frame: Frame) -> np.ndarray:
         raise NotImplementedError
 
+    @classmethod
+    def relative_cost(cls, params: dict, beams: int) -> float:
+        """A rough CPU cost of one frame of a run, in units of one particle of plain grid FastSLAM on
+        a 20-beam scan (about 0.1 ms on the 2-core development machine): a suite runs its longest runs
+        first by it, and its progress bar counts it for the time left. ``params``: the run's
+        parameters over the registered defaults; ``beams``: the beams of a scan. Nothing the run
+        computes depends on it. Default: the ``particles`` parameter, or 1."""
+        try:
+            return max(1.0, float(params.get("particles", 1)))
+        except (TypeError, ValueError):
+            return 1.0
+
     def kernels(self) -> frozenset | None:
         """The numba kernels this estimator, as ``reset``, can call: names ``"module.function"`` of
         ``algorithms.kernels`` (``"scoring.scan_match"``). A first run on an install compiles only

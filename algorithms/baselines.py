@@ -43,6 +43,12 @@ class Odometry(Estimator):
 class KissICPOdometry(Estimator):
     needs = frozenset({"scan", "odometry"})
 
+    @classmethod
+    def relative_cost(cls, params, beams):
+        """KISS-ICP's registration of every beam: 0.36 ms a frame on 20 beams, 1.7 ms on 360 (the paper's
+        and the noise suite on the development machine)."""
+        return 2.5 + 0.05 * float(beams)
+
     @dataclass
     class Config:
         voxel_size: float = 0.0  # 0: max_range / 100 clipped to [0.1, 0.2] m
@@ -142,6 +148,11 @@ def _residual(a, b):
 @ESTIMATORS.register("ekf-slam", "EKF-SLAM over range-bearing landmarks on filterpy's ExtendedKalmanFilter; state grows per landmark")
 class EKFSLAM(Estimator):
     needs = frozenset({"landmarks", "odometry"})
+
+    @classmethod
+    def relative_cost(cls, params, beams):
+        """About 0.65 ms a frame on the built-in scenes' landmarks (the paper's suite)."""
+        return 7.0
 
     @dataclass
     class Config:

@@ -141,6 +141,12 @@ class _Submap:
 class GraphSLAM(Estimator):
     needs = frozenset({"scan", "odometry"})
 
+    @classmethod
+    def relative_cost(cls, params, beams):
+        """8 + the scored beams (the paper's and the noise suite: 2.9 ms a frame on 20 beams, 8.6 ms on
+        360 scored as 90, against 0.1 ms for one FastSLAM particle on 20)."""
+        return 8.0 + min(float(beams), float(params.get("max_beams", 90)))
+
     @dataclass
     class Config:
         linear_update: float = -1.0  # m of travel between nodes; -1: 0.5 on recorded data, 0 (every frame) in simulation

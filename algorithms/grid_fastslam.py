@@ -129,6 +129,18 @@ class GridFastSLAM(Estimator):
     needs = frozenset({"scan", "odometry"})
     warm_params = ({"proposal_fit": "laplace"},)  # the warm-up's precise sensor keeps the samples
 
+    @classmethod
+    def relative_cost(cls, params, beams):
+        """Particles x scored beams / 20, twice that with a 10-iteration pose optimiser (the paper's
+        suite and the noise suite on the development machine: 98 us a particle and frame on the
+        paper's 20-beam sensor, 448 us on 360 beams scored as 90; 172 and 200 us with PSO and DE)."""
+        n = super().relative_cost(params, beams)
+        scored = max(1.0, min(float(beams), float(params.get("max_beams", 90))) / 20.0)
+        move = 1.0
+        if params.get("optimiser", "none") != "none":
+            move += 0.1 * float((params.get("optimiser_params") or {}).get("iterations", 10))
+        return n * scored * move
+
     @dataclass
     class Config:
         particles: int = 30

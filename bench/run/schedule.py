@@ -1,4 +1,4 @@
-"""Running many specs: duplicates merged, finished runs skipped (or retried), cheapest first over
+"""Running many specs: duplicates merged, finished runs skipped (or retried), the longest first over
 a process pool or a dask cluster, each finished run stored at once.
 """
 from __future__ import annotations
@@ -78,16 +78,28 @@ def run_specs(specs, out, jobs: int | None = None, scheduler: str | None = None,
     from tqdm import tqdm
 
     tty = sys.stderr.isatty()
-    bar = tqdm(total=len(todo) + len(missing), disable=not progress, unit="run", dynamic_ncols=True, file=sys.stderr,
-               mininterval=0.5 if tty else 10.0)
+    # the bar counts the runs' estimated costs, not runs: the longest go first, so a count of runs
+    # would promise, early on, several times the time the suite takes
+    costs = {rid: _cost(spec) for rid, spec in todo}
+    n_runs = len(todo) + len(missing)
+    done = [0]
+    bar = tqdm(total=sum(costs.values()) or 1.0, disable=not progress, dynamic_ncols=True, file=sys.stderr,
+               mininterval=0.5 if tty else 10.0, bar_format="{percentage:3.0f}%|{bar}| {postfix} [{elapsed}<{remaining}]")
+
+    def show():
+        bar.set_postfix_str(f"{done[0]}/{n_runs} runs, ok={summary['ok']}, failed={summary['failed'] + summary['timeout']}",
+                            refresh=False)
+
+    show()
 
     def record(rid, spec, payload):
         with critical():  # a finished run is stored whole even when a signal comes now
             store.write(rid, spec, payload, code=cv)
         st = payload["record"]["status"]
         summary[st] = summary.get(st, 0) + 1
-        bar.update(1)
-        bar.set_postfix(failed=summary["failed"] + summary["timeout"], ok=summary["ok"])
+        done[0] += 1
+        show()
+        bar.update(costs.get(rid, 0.0))
 
     from bench.run.execution import unavailable_payload
 
@@ -129,30 +141,52 @@ def _available(todo, progress):
 
 
 _FRAMES: dict = {}
+_BEAMS: dict = {}
+LOG_FRAMES, LOG_BEAMS = 10000.0, 180  # a recorded log's, before it is read (a CARMEN log's laser)
 
 
-def _cost(spec) -> float:
-    """A rough relative cost of a run (frames x particles) for scheduling longest runs first."""
-    d = spec.data
-    if d.ref not in _FRAMES:
-        n = 1000.0
+def _data_size(d) -> tuple[float, int]:
+    """(frames, beams of a scan) of a run's data: a scene's steps and its sensor's beams, read from
+    the scene file; a recorded log's typical size (its file is not opened for this)."""
+    key = (d.kind, d.ref, d.sensor)
+    if key not in _FRAMES:
+        n, b = 1000.0, 20
         if d.kind == "scene":
             try:
                 from bench.data.scene import load_scene
+                from bench.data.sensors import get_profile
 
-                n = float(load_scene(d.ref).steps + 1)
+                scene = load_scene(d.ref)
+                n = float(scene.steps + 1)
+                b = int(get_profile(d.sensor or scene.default_sensor).beams)
             except BenchError:
                 pass
         elif d.kind == "log":
-            n = 10000.0
-        _FRAMES[d.ref] = n
-    frames = min(_FRAMES[d.ref], d.max_frames or math.inf)
-    particles = dict(spec.params).get("particles", 1)
+            n, b = LOG_FRAMES, LOG_BEAMS
+        _FRAMES[key], _BEAMS[key] = n, b
+    return min(_FRAMES[key], d.max_frames or math.inf), _BEAMS[key]
+
+
+def _cost(spec) -> float:
+    """A run's rough relative cost: frames x its estimator's ``relative_cost`` of one frame (in
+    units of one FastSLAM particle on 20 beams), for running the longest first and for the progress
+    bar's time left. An estimator it cannot look up counts its ``particles`` parameter."""
+    frames, beams = _data_size(spec.data)
+    params = spec.params_dict()
+    per_frame = None
     try:
-        particles = float(particles)
-    except (TypeError, ValueError):
-        particles = 1.0
-    return frames * max(particles, 1.0)
+        from algorithms import ESTIMATORS
+
+        entry = ESTIMATORS.get(spec.estimator)
+        per_frame = float(entry.cls.relative_cost({**entry.defaults(), **params}, beams))
+    except Exception:  # a cost is a hint: an estimator without one (or a broken one) still runs
+        per_frame = None
+    if per_frame is None or not math.isfinite(per_frame) or per_frame <= 0:
+        try:
+            per_frame = max(1.0, float(params.get("particles", 1)))
+        except (TypeError, ValueError):
+            per_frame = 1.0
+    return frames * per_frame
 
 
 def _worker_main(conn, threads, plugins):

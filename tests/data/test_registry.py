@@ -257,7 +257,7 @@ def test_a_suite_skips_a_log_it_cannot_get_and_runs_it_once_it_can(aces_mirror, 
     out = tmp_path / "res"
     rc, _, err = run_cli(capsys, "run", str(suite), "-o", out, "--jobs", "1")
     assert rc == 0
-    assert "2/2 [" in err  # the progress bar counts the skipped run in its total, as it counts it done
+    assert "2/2 runs" in err  # the progress bar counts the skipped run in its total, as it counts it done
     last = err.strip().splitlines()[-1]
     assert last.startswith("skipped 1 log not available here") and "fr079" in last and "data fetch fr079" in last
     from bench.run import load_results

@@ -1,0 +1,90 @@
+"""How a suite orders its runs and what its progress bar counts: each run's estimated cost."""
+from dataclasses import dataclass
+
+import pytest
+
+from algorithms import ESTIMATORS, Estimator
+from bench.run import run_specs
+from bench.run.schedule import _cost
+from bench.run.specs import DataSpec, RunSpec, load_suite
+
+
+def spec(estimator, sensor="reference", scene="scene_2", **params):
+    return RunSpec("t", "e", estimator, tuple(sorted(params.items())), DataSpec("scene", scene, sensor=sensor), 0)
+
+
+def test_costs_follow_particles_beams_and_the_pose_optimiser():
+    plain = _cost(spec("fastslam", particles=100))
+    assert _cost(spec("fastslam", particles=10)) == pytest.approx(plain / 10)
+    # the optimiser's ten iterations double an update
+    assert _cost(spec("fastslam-pso", particles=100)) == pytest.approx(2 * plain)
+    assert _cost(spec("fastslam-de", particles=100, **{"optimiser.iterations": 5})) == pytest.approx(1.5 * plain)
+    # 360 beams are scored as 90: 4.5 times the paper's 20
+    assert _cost(spec("fastslam", sensor="lidar-2d", particles=100)) == pytest.approx(4.5 * plain)
+    # the estimators without particles: a pose graph costs some thirty particles on 20 beams, the
+    # odometry one (measured on the paper's suite: docs/reproducibility.md)
+    graph = _cost(spec("graph-slam"))
+    assert 20 * plain / 100 < graph < 40 * plain / 100
+    assert _cost(spec("odometry")) == pytest.approx(plain / 100)
+    assert _cost(spec("ekf-slam")) < graph < _cost(spec("graph-slam", sensor="lidar-2d"))
+    # frames: a shorter run costs less
+    short = RunSpec("t", "e", "fastslam", (("particles", 100),), DataSpec("scene", "scene_2", sensor="reference", max_frames=50), 0)
+    assert _cost(short) < plain
+
+
+@dataclass
+class _Cfg:
+    particles: int = 7
+
+
+class _NoHint(Estimator):
+    Config = _Cfg
+
+
+class _BrokenHint(Estimator):
+    Config = _Cfg
+
+    @classmethod
+    def relative_cost(cls, params, beams):
+        raise RuntimeError("no idea")
+
+
+@pytest.fixture
+def user_estimators():
+    ESTIMATORS.add("test-no-hint", _NoHint, "a user's estimator without a cost")
+    ESTIMATORS.add("test-broken-hint", _BrokenHint, "a user's estimator whose cost fails")
+    yield
+    ESTIMATORS.remove("test-no-hint")
+    ESTIMATORS.remove("test-broken-hint")
+
+
+def test_an_estimator_without_a_cost_counts_its_particles(user_estimators):
+    one = _cost(spec("odometry"))
+    assert _cost(spec("test-no-hint")) == pytest.approx(7 * one)  # its Config's default
+    assert _cost(spec("test-no-hint", particles=3)) == pytest.approx(3 * one)
+    assert _cost(spec("test-broken-hint", particles=3)) == pytest.approx(3 * one)  # a hint that fails is ignored
+    assert _cost(spec("not-registered", particles=5)) == pytest.approx(5 * one)
+
+
+SUITE = """name = "eta"
+seeds = [0]
+[defaults]
+sensor = "sparse"
+max_frames = 12
+[[experiment]]
+name = "main"
+scenes = ["scene_1"]
+estimators = ["fastslam", "odometry"]
+params = { particles = [3] }
+"""
+
+
+def test_the_progress_bar_counts_runs_and_their_cost(tmp_path, capsys):
+    p = tmp_path / "eta.toml"
+    p.write_text(SUITE)
+    s = load_suite(p)
+    summary = run_specs(s.runs, tmp_path / "res", jobs=1, progress=True)
+    assert summary["ok"] == 2
+    err = capsys.readouterr().err
+    last = [line for line in err.replace("\r", "\n").splitlines() if "runs" in line][-1]
+    assert "2/2 runs, ok=2, failed=0" in last and last.lstrip().startswith("100%"), last
