@@ -84,7 +84,7 @@ def run_specs(specs, out, jobs: int | None = None, scheduler: str | None = None,
     n_runs = len(todo) + len(missing)
     done = [0]
     bar = tqdm(total=sum(costs.values()) or 1.0, disable=not progress, dynamic_ncols=True, file=sys.stderr,
-               mininterval=0.5 if tty else 10.0, bar_format="{percentage:3.0f}%|{bar}| {postfix} [{elapsed}<{remaining}]")
+               mininterval=0.5 if tty else 10.0, bar_format="{percentage:3.0f}%|{bar}| [{elapsed}<{remaining}{postfix}]")
 
     def show():
         bar.set_postfix_str(f"{done[0]}/{n_runs} runs, ok={summary['ok']}, failed={summary['failed'] + summary['timeout']}",
