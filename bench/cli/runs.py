@@ -293,6 +293,17 @@ def _print_profile(prof, top, path, stream):
     print(f"profile: {path} (python -m pstats, snakeviz)", file=stream)
 
 
+def _duration(seconds: float) -> str:
+    """A wall time as a person reads it: '48.2 s', '6 min 43 s', '1 h 02 min'."""
+    if seconds < 60:
+        return f"{seconds:.1f} s"
+    m, sec = divmod(int(round(seconds)), 60)
+    if m < 60:
+        return f"{m} min {sec} s"
+    h, m = divmod(m, 60)
+    return f"{h} h {m:02d} min"
+
+
 def _late_imports():
     """What storing a run (pandas, for its diagnostics) and drawing its map (matplotlib) import:
     done while a first run waits for its helper."""
@@ -358,6 +369,9 @@ def cmd_run(args):
         precompile.compile_listed(sorted({s.estimator for s in unique}),
                                   announce="compiling the numba kernels of {names} on two cores: once per install, "
                                            "cached for later runs ...")
+    import time
+
+    t0 = time.perf_counter()
     try:
         with handling():  # SIGINT and SIGTERM: the workers are stopped, finished runs kept, exit 130 / 143
             summary = run_specs(unique, out, jobs=args.jobs, scheduler=args.scheduler, progress=not args.quiet,
@@ -371,8 +385,8 @@ def cmd_run(args):
     if summary["failed_done"]:
         already += f" ({summary['failed_done']} of them failed or timed out: --retry-failed runs them again)"
     retried = f", {summary['retried']} retried" if summary["retried"] else ""
-    print(f"done: {summary['ok']} ok, {summary['failed']} failed, {summary['timeout']} timed out, "
-          f"{summary['skipped']} skipped{retried}, {already}", file=sys.stderr)
+    print(f"done in {_duration(time.perf_counter() - t0)}: {summary['ok']} ok, {summary['failed']} failed, "
+          f"{summary['timeout']} timed out, {summary['skipped']} skipped{retried}, {already}", file=sys.stderr)
     df = load_results(out)
     _print_failures(df, out)
     if not args.quiet:

@@ -88,3 +88,17 @@ def test_the_progress_bar_counts_runs_and_their_cost(tmp_path, capsys):
     err = capsys.readouterr().err
     last = [line for line in err.replace("\r", "\n").splitlines() if "runs" in line][-1]
     assert "2/2 runs, ok=2, failed=0" in last and last.lstrip().startswith("100%"), last
+
+
+def test_the_run_command_says_how_long_it_took(tmp_path, capsys):
+    import re
+
+    from bench.cli.runs import _duration
+    from conftest import run_cli
+
+    assert [_duration(s) for s in (0.04, 48.25, 403, 3720)] == ["0.0 s", "48.2 s", "6 min 43 s", "1 h 02 min"]
+    p = tmp_path / "eta.toml"
+    p.write_text(SUITE)
+    rc, _, err = run_cli(capsys, "run", p, "-o", tmp_path / "res", "--no-report", "-q")
+    assert rc == 0
+    assert re.search(r"^done in \d+\.\d s: 2 ok, 0 failed, 0 timed out, 0 skipped, 0 already done$", err, re.M), err
