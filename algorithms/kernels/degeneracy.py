@@ -30,10 +30,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ._jit import INNER
+
 from .motion import SPOT_TURN, decompose, motion_stds
 
 
-@njit(cache=True)
+@njit(cache=True, **INNER)
 def _minor_axis(a, b, c, lam, eps):
     """Unit eigenvector of the symmetric 2 x 2 matrix [[a, b], [b, c]] for its smaller eigenvalue
     ``lam``; with |b| at most ``eps`` the matrix is diagonal and the axis is x or y."""
@@ -115,7 +117,7 @@ def scan_information(ranges, ca, sa, bidx, max_range, min_range, half, gate, sig
     return H, used
 
 
-@njit(cache=True)
+@njit(cache=True, **INNER)
 def motion_covariance(pose, o0, o1, alphas):
     """Covariance (3, 3) of the odometry motion model's sample from ``pose`` for the increment
     o0 -> o1 (``motion.sample_motion``'s noise, propagated through its first-order Jacobian)."""

@@ -9,12 +9,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ._jit import PARALLEL
+from ._jit import INNER, PARALLEL
 
 from .motion import _wrap
 
 
-@njit(cache=True)
+@njit(cache=True, **INNER)
 def _predict(x, y, th, lx, ly):
     dx = lx - x
     dy = ly - y
@@ -24,7 +24,7 @@ def _predict(x, y, th, lx, ly):
     return dx, dy, q, r, b
 
 
-@njit(cache=True)
+@njit(cache=True, **INNER)
 def _innovation(x, y, th, mu_l, sig_l, z_r, z_b, qr, qb):
     """Innovation, S (2x2) and H (2x2, w.r.t. the landmark) of one sighting."""
     dx, dy, q, r, b = _predict(x, y, th, mu_l[0], mu_l[1])
@@ -45,7 +45,7 @@ def _innovation(x, y, th, mu_l, sig_l, z_r, z_b, qr, qb):
     return v0, v1, s00, s01, s11, h00, h01, h10, h11
 
 
-@njit(cache=True)
+@njit(cache=True, **INNER)
 def _gauss2_log(v0, v1, s00, s01, s11):
     det = s00 * s11 - s01 * s01
     if det <= 0:
@@ -54,7 +54,7 @@ def _gauss2_log(v0, v1, s00, s01, s11):
     return -0.5 * m - np.log(2 * np.pi) - 0.5 * np.log(det)
 
 
-@njit(cache=True)
+@njit(cache=True, **INNER)
 def _init_landmark(x, y, th, z_r, z_b, qr, qb, mu_l, sig_l):
     a = th + z_b
     c = np.cos(a)

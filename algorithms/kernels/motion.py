@@ -19,14 +19,14 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ._jit import PARALLEL
+from ._jit import INNER, PARALLEL
 
 VAR_FLOOR_ROT = 1e-6
 VAR_FLOOR_TRANS = 1e-6
 SPOT_TURN = 0.02  # m: an increment shorter than this is a turn on the spot (see the module notes)
 
 
-@njit(cache=True)
+@njit(cache=True, **INNER)
 def _wrap(a):
     a = (a + np.pi) % (2.0 * np.pi) - np.pi
     if a == -np.pi:

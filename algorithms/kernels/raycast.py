@@ -4,10 +4,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ._jit import PARALLEL
+from ._jit import INNER, PARALLEL
 
 
-@njit(cache=True, fastmath=False)  # stated: a caller's fastmath would be inherited (kernels/_jit.py)
+@njit(cache=True, fastmath=False, **INNER)  # stated: a caller's fastmath would be inherited (kernels/_jit.py)
 def dda_init(px, py, ca, sa):
     """Start of an Amanatides & Woo traversal from (px, py) (cell units) along (ca, sa):
     (i, j, step_i, step_j, t_max_x, t_max_y, t_delta_x, t_delta_y)."""
@@ -40,7 +40,7 @@ def dda_init(px, py, ca, sa):
     return i, j, step_i, step_j, tmx, tmy, tdx, tdy
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, **INNER)
 def dda_step(i, j, step_i, step_j, tmx, tmy, tdx, tdy):
     """One step of the traversal into the next cell: (t at the crossed boundary, i, j, tmx, tmy).
     The ray casts use it; the map-update kernels (``tilemap``) step inline because they walk runs
@@ -50,7 +50,7 @@ def dda_step(i, j, step_i, step_j, tmx, tmy, tdx, tdy):
     return tmy, i + step_i, j, tmx, tmy + tdy
 
 
-@njit(cache=True)
+@njit(cache=True, **INNER)
 def _cast_one(occ, ox, oy, res, x, y, ca, sa, max_range):
     rows, cols = occ.shape
     px = (x - ox) / res

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ._jit import PARALLEL
+from ._jit import INNER, PARALLEL
 
 from .motion import _wrap, decompose, log_motion_density, motion_stds
 from .raycast import dda_init, dda_step
@@ -36,7 +36,7 @@ FRONT_STEP = 1.4142135623730951  # cells back along the beam to the cell that mu
 NO_BOUND = -1e300  # score_one's ``bound`` off (finite: fastmath)
 
 
-@njit(cache=True, fastmath=True)  # as it always compiled, inheriting score_one's
+@njit(cache=True, fastmath=True, **INNER)  # as it always compiled, inheriting score_one's
 def _cast_tiles(pool, table, p, x, y, c, s, mp):
     ox, oy, res = mp[OX], mp[OY], mp[RES]
     rows, cols = int(mp[ROWS]), int(mp[COLS])
@@ -57,7 +57,7 @@ def _cast_tiles(pool, table, p, x, y, c, s, mp):
             return t * res
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=True, **INNER)
 def _front_free(pool, table, p, i, j, ux, uy, rows, cols):
     """Whether the cell one diagonal step (sqrt 2 cells) before cell (i, j) along the beam direction
     (ux, uy) is not occupied: a beam can only end on a surface it sees from the free side."""
@@ -69,7 +69,7 @@ def _front_free(pool, table, p, i, j, ux, uy, rows, cols):
     return pool[np.uint64(t), np.uint64(LOGODDS), np.uint64(fi & TILE_MASK), np.uint64(fj & TILE_MASK)] <= 0
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=True, **INNER)
 def _cell_d2(pool, table, p, i, j, fx, fy, subcell, oldest):
     """Squared distance (cells) from (fx, fy) to occupied cell (i, j), or _FAR when it is not (or,
     with ``oldest`` > 0, when it was first hit at a stamp of ``oldest`` or later).
@@ -95,7 +95,7 @@ def _cell_d2(pool, table, p, i, j, fx, fy, subcell, oldest):
     return ddx * ddx + ddy * ddy
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=True, **INNER)
 def _nearest_d2(pool, table, p, ci, cj, fx, fy, w, rows, cols, ux, uy, subcell, front, oldest=0.0):
     """Squared distance (cells) from the end point (fx, fy) to the nearest occupied cell (log-odds
     > 0) in the (2w+1)^2 window around cell (ci, cj), or _FAR when there is none.
@@ -145,7 +145,7 @@ def _nearest_d2(pool, table, p, ci, cj, fx, fy, w, rows, cols, ux, uy, subcell, 
     return best
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=True, **INNER)
 def score_one(pool, table, p, x, y, th, ranges, ca, sa, bidx, mp, want_log, bound):
     """(log-likelihood, sum of per-beam probabilities, matched beams, valid beams) of one pose.
 
@@ -255,7 +255,7 @@ def score_poses(pool, table, owners, poses, ranges, ca, sa, bidx, mp, want_log=T
     return ll, sp, fr
 
 
-@njit(cache=True)
+@njit(cache=True, **INNER)
 def _clamp_pose(x, y, lo, hi):
     if x < lo[0]:
         x = lo[0]
@@ -268,7 +268,7 @@ def _clamp_pose(x, y, lo, hi):
     return x, y
 
 
-@njit(cache=True)
+@njit(cache=True, **INNER)
 def _climb(pool, table, p, bx, by, bt, bl, bm, bv, ranges, ca, sa, use, mp, sxy, sth, max_iter, lo, hi,
            ll_gain, prev_p, pose, rot1, trans, rot2, s_r1, s_t, s_r2, track, stencil, known, tmp):
     """Up to ``max_iter`` hill-climbing moves of +-sxy in x, y or +-sth in theta from (bx, by, bt),
@@ -348,7 +348,7 @@ def _climb(pool, table, p, bx, by, bt, bl, bm, bv, ranges, ca, sa, use, mp, sxy,
     return bx, by, bt, bl, bm, bv
 
 
-@njit(cache=True)
+@njit(cache=True, **INNER)
 def _levels(pool, table, p, bx, by, bt, ranges, ca, sa, bidx, coarse_bidx, level_mp, step_xy, step_th, levels,
             max_iter, lo, hi, ll_gain, prev_p, pose, rot1, trans, rot2, s_r1, s_t, s_r2, track, stencil, known, tmp):
     """The matcher's levels from (bx, by, bt): a climb per level, the steps halved after each. With
@@ -465,7 +465,7 @@ def scan_match(pool, table, start, ranges, ca, sa, bidx, coarse_bidx, level_mp, 
     return out, best_ll, frac
 
 
-@njit(cache=True)
+@njit(cache=True, **INNER)
 def _max1(a):
     """The largest element of the 1-d array ``a`` (NaN when one is NaN), as ``a.max()``: a loop
     compiles in a fraction of the time of numpy's reduction."""
@@ -479,7 +479,7 @@ def _max1(a):
     return m
 
 
-@njit(cache=True)
+@njit(cache=True, **INNER)
 def _chol3(a, L):
     """Cholesky factor of the 3 x 3 matrix ``a``, written into ``L``."""
     L[:] = 0.0

@@ -13,17 +13,19 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ._jit import INNER
+
 from .motion import _wrap
 
 
-@njit(cache=True)
+@njit(cache=True, **INNER)
 def _clip(a, lo, hi):
     """``np.clip`` of one number: numpy's maximum, then minimum (NaN stays NaN, a tie keeps ``a``)."""
     m = a if (a >= lo or a != a) else lo
     return m if (m <= hi or m != m) else hi
 
 
-@njit(cache=True)
+@njit(cache=True, **INNER)
 def argmax_first(f):
     """``np.argmax``: the first index of the largest value, or of the first NaN."""
     best = 0

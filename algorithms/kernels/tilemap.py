@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ._jit import PARALLEL
+from ._jit import INNER, PARALLEL
 
 from .raycast import dda_init
 
@@ -34,14 +34,14 @@ LOGODDS, SUM_X, SUM_Y, HITS, STAMP = 0, 1, 2, 3, 4
 CHANNELS = 5
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, **INNER)
 def tile_get(pool, table, p, i, j, rows, cols):
     if i < 0 or j < 0 or i >= rows or j >= cols:
         return np.float32(0.0)
     return pool[table[p, i >> TILE_SHIFT, j >> TILE_SHIFT], LOGODDS, i & TILE_MASK, j & TILE_MASK]
 
 
-@njit(cache=True)
+@njit(cache=True, **INNER)
 def _beam_length(r, max_range, usable_range):
     """Length (m) to trace and whether the beam ends in a hit."""
     if r >= max_range or r != r:

@@ -11,6 +11,7 @@ from algorithms.kernels import scoring as sc
 from algorithms.kernels.tilemap import HITS, LOGODDS, STAMP, SUM_X, SUM_Y, TILE
 from algorithms.tilemaps import TiledMaps
 from algorithms.types import MapSpec
+import kernel_calls as kc
 
 RES = 0.1
 SHAPE = (45, 52)  # not a multiple of the tile size: windows cross tile and map edges
@@ -341,7 +342,7 @@ def test_the_proposals_loop_maximum_is_numpys(values):
     """``_max1`` replaces ``ndarray.max`` in the proposal (a loop compiles faster): the same value,
     NaN when any element is NaN."""
     a = np.array(values, dtype=np.float64)
-    got, want = sc._max1(a), a.max()
+    got, want = kc.max1(a), a.max()
     assert (math.isnan(got) and math.isnan(want)) or got == want
 
 

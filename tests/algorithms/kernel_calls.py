@@ -1,0 +1,22 @@
+"""Python entry points for the kernels only other kernels call.
+
+Those are compiled without a Python wrapper (``algorithms.kernels._jit.INNER``), so a test calls
+each through a kernel of its own that takes the same arguments and returns what it returns."""
+from numba import njit
+
+from algorithms.kernels import scoring as sc
+
+
+@njit
+def score_one(*args):
+    return sc.score_one(*args)
+
+
+@njit
+def climb(*args):
+    return sc._climb(*args)
+
+
+@njit
+def max1(a):
+    return sc._max1(a)
