@@ -140,16 +140,16 @@ def _available(todo, progress):
     return here, gone, reasons
 
 
-_FRAMES: dict = {}
-_BEAMS: dict = {}
-LOG_FRAMES, LOG_BEAMS = 10000.0, 180  # a recorded log's, before it is read (a CARMEN log's laser)
+_SIZES: dict = {}  # (kind, ref, sensor) -> (frames, beams)
+LOG_FRAMES, LOG_BEAMS = 10000.0, 180  # a recorded file's, before it is read (a CARMEN log's laser)
 
 
 def _data_size(d) -> tuple[float, int]:
     """(frames, beams of a scan) of a run's data: a scene's steps and its sensor's beams, read from
-    the scene file; a recorded log's typical size (its file is not opened for this)."""
+    the scene file; a registry log's scans as the registry gives them; a recorded file's typical
+    size (no data file is opened for this)."""
     key = (d.kind, d.ref, d.sensor)
-    if key not in _FRAMES:
+    if key not in _SIZES:
         n, b = 1000.0, 20
         if d.kind == "scene":
             try:
@@ -163,29 +163,35 @@ def _data_size(d) -> tuple[float, int]:
                 pass
         elif d.kind == "log":
             n, b = LOG_FRAMES, LOG_BEAMS
-        _FRAMES[key], _BEAMS[key] = n, b
-    return min(_FRAMES[key], d.max_frames or math.inf), _BEAMS[key]
+            try:
+                from bench.data.registry import get, is_registered
+
+                if is_registered(d.ref):
+                    n = float(get(d.ref).scans or LOG_FRAMES)
+            except BenchError:
+                pass
+        _SIZES[key] = (n, b)
+    n, b = _SIZES[key]
+    return min(n, d.max_frames or math.inf), b
 
 
 def _cost(spec) -> float:
     """A run's rough relative cost: frames x its estimator's ``relative_cost`` of one frame (in
     units of one FastSLAM particle on 20 beams), for running the longest first and for the progress
-    bar's time left. An estimator it cannot look up counts its ``particles`` parameter."""
+    bar's time left. An estimator it cannot look up, or whose cost fails, gets the default
+    ``Estimator.relative_cost`` (its ``particles`` parameter)."""
+    from algorithms import ESTIMATORS
+    from algorithms.base import Estimator
+
     frames, beams = _data_size(spec.data)
     params = spec.params_dict()
-    per_frame = None
     try:
-        from algorithms import ESTIMATORS
-
         entry = ESTIMATORS.get(spec.estimator)
         per_frame = float(entry.cls.relative_cost({**entry.defaults(), **params}, beams))
     except Exception:  # a cost is a hint: an estimator without one (or a broken one) still runs
-        per_frame = None
-    if per_frame is None or not math.isfinite(per_frame) or per_frame <= 0:
-        try:
-            per_frame = max(1.0, float(params.get("particles", 1)))
-        except (TypeError, ValueError):
-            per_frame = 1.0
+        per_frame = math.nan
+    if not math.isfinite(per_frame) or per_frame <= 0:
+        per_frame = Estimator.relative_cost(params, beams)
     return frames * per_frame
 
 

@@ -32,6 +32,22 @@ def test_costs_follow_particles_beams_and_the_pose_optimiser():
     assert _cost(short) < plain
 
 
+def test_a_registry_log_costs_its_scans_and_a_recorded_file_a_typical_log():
+    """A registry log counts the scans the registry gives it (no file is opened for this), so the
+    bar weighs Intel's 13 631 scans against MIT CSAIL's 1 988; a log file it cannot size counts a
+    typical one."""
+    from bench.data.registry import get
+    from bench.run.schedule import LOG_FRAMES
+
+    def log(ref):
+        return RunSpec("t", "e", "fastslam", (), DataSpec("log", ref), 0)
+
+    intel, mit = get("intel").scans, get("mit-csail").scans
+    assert intel and mit and intel != mit
+    assert _cost(log("intel")) / _cost(log("mit-csail")) == pytest.approx(intel / mit)
+    assert _cost(log("/nowhere/some.clf")) / _cost(log("mit-csail")) == pytest.approx(LOG_FRAMES / mit)
+
+
 @dataclass
 class _Cfg:
     particles: int = 7
