@@ -8,15 +8,15 @@ from algorithms.kernels import scoring as sc
 
 
 @njit
-def score_one(*args):
+def call_score_one(*args):
     return sc.score_one(*args)
 
 
 @njit
-def climb(*args):
+def call_climb(*args):
     return sc._climb(*args)
 
 
 @njit
-def max1(a):
+def call_max1(a):
     return sc._max1(a)

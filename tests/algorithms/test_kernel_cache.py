@@ -49,7 +49,7 @@ def test_the_kernels_cache_under_their_sources_hash_and_leave_numbas_setting_alo
         pytest.skip("NUMBA_CACHE_DIR is set: the user's folder is used as it is")
     folder = Path(kernels.__file__).parent
     assert kernels.CACHE_DIR == folder / "__pycache__" / f"numba-{kernels.source_hash(folder)}"
-    assert Path(scoring.score_one._cache._cache_path).is_relative_to(kernels.CACHE_DIR)
+    assert Path(scoring.scan_match._cache._cache_path).is_relative_to(kernels.CACHE_DIR)
     assert numba.config.CACHE_DIR == ""  # restored after the kernels were decorated
 
 

@@ -342,7 +342,7 @@ def test_the_proposals_loop_maximum_is_numpys(values):
     """``_max1`` replaces ``ndarray.max`` in the proposal (a loop compiles faster): the same value,
     NaN when any element is NaN."""
     a = np.array(values, dtype=np.float64)
-    got, want = kc.max1(a), a.max()
+    got, want = kc.call_max1(a), a.max()
     assert (math.isnan(got) and math.isnan(want)) or got == want
 
 

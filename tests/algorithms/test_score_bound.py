@@ -37,11 +37,11 @@ def test_a_bounded_evaluation_is_the_unbounded_one_or_stops_below_the_bound(room
     maps, ranges, ca, sa, bidx, mps, pose = room
     mp = mps[model]
     x, y, th = pose[0] + off[0], pose[1] + off[1], pose[2] + off[2]
-    full = kc.score_one(maps.pool, maps.table, 0, x, y, th, ranges, ca, sa, bidx, mp, want, sc.NO_BOUND)
+    full = kc.call_score_one(maps.pool, maps.table, 0, x, y, th, ranges, ca, sa, bidx, mp, want, sc.NO_BOUND)
     assert full[3] > 0
     score = full[0] if want else full[1]
     bound = score + shift
-    got = kc.score_one(maps.pool, maps.table, 0, x, y, th, ranges, ca, sa, bidx, mp, want, bound)
+    got = kc.call_score_one(maps.pool, maps.table, 0, x, y, th, ranges, ca, sa, bidx, mp, want, bound)
     if got[3] < 0:  # stopped: the score could not exceed the bound
         assert score < bound
     else:
@@ -60,16 +60,16 @@ def test_a_neighbour_far_below_the_best_stops_early(room):
 
     maps, ranges, ca, sa, bidx, mps, pose = room
     mp = mps["field"]
-    best = kc.score_one(maps.pool, maps.table, 0, *pose, ranges, ca, sa, bidx, mp, 0.0, sc.NO_BOUND)[1]
+    best = kc.call_score_one(maps.pool, maps.table, 0, *pose, ranges, ca, sa, bidx, mp, 0.0, sc.NO_BOUND)[1]
     off = (pose[0] + 0.7, pose[1] - 0.6, pose[2] + 0.5)
     # a view of the first beams only: its score bounds what the whole scan could still reach
     for n in (len(bidx) // 2, len(bidx)):
-        got = kc.score_one(maps.pool, maps.table, 0, *off, ranges, ca, sa, bidx[:n].copy(), mp, 0.0,
+        got = kc.call_score_one(maps.pool, maps.table, 0, *off, ranges, ca, sa, bidx[:n].copy(), mp, 0.0,
                            best * n / len(bidx))
         assert got[3] == -1
     # fewer beams scored than the scan has: the matched count it returns stops short of them all
-    got = kc.score_one(maps.pool, maps.table, 0, *off, ranges, ca, sa, bidx, mp, 0.0, best)
-    full = kc.score_one(maps.pool, maps.table, 0, *off, ranges, ca, sa, bidx, mp, 0.0, sc.NO_BOUND)
+    got = kc.call_score_one(maps.pool, maps.table, 0, *off, ranges, ca, sa, bidx, mp, 0.0, best)
+    full = kc.call_score_one(maps.pool, maps.table, 0, *off, ranges, ca, sa, bidx, mp, 0.0, sc.NO_BOUND)
     assert got[3] == -1 and got[2] < full[2]
 
 
@@ -90,7 +90,7 @@ def test_a_climb_moves_the_same_with_the_bound_as_without(room, ll_gain, step):
     prev = pose - np.array([0.3, 0.0, 0.0])
     for _ in range(25):
         x, y, th = pose + rng.normal(0.0, [0.12, 0.12, 0.06])
-        a_, sp, m, v = kc.score_one(maps.pool, maps.table, 0, x, y, th, ranges, ca, sa, bidx, mp, 1.0, sc.NO_BOUND)
+        a_, sp, m, v = kc.call_score_one(maps.pool, maps.table, 0, x, y, th, ranges, ca, sa, bidx, mp, 1.0, sc.NO_BOUND)
         bl = sp
         if ll_gain > 0:
             bl = ll_gain * a_ + sc.log_motion_density(prev, np.array([x, y, th]), rot1, trans, rot2, *stds)
@@ -98,7 +98,7 @@ def test_a_climb_moves_the_same_with_the_bound_as_without(room, ll_gain, step):
         for track in (0.0, 1.0):
             stencil, known = np.zeros(7), np.zeros(7)
             stencil[6] = a_
-            out.append(kc.climb(maps.pool, maps.table, 0, x, y, th, bl, m, v, ranges, ca, sa, bidx, mp, step[0],
+            out.append(kc.call_climb(maps.pool, maps.table, 0, x, y, th, bl, m, v, ranges, ca, sa, bidx, mp, step[0],
                                  step[1], 5, lo, hi, ll_gain, prev, np.zeros(3), rot1, trans, rot2, *stds, track,
                                  stencil, known, np.zeros(6)))
         assert out[0] == out[1]
