@@ -131,15 +131,17 @@ class GridFastSLAM(Estimator):
 
     @classmethod
     def relative_cost(cls, params, beams):
-        """Particles x scored beams / 20, twice that with a 10-iteration pose optimiser (the paper's
-        suite and the noise suite on the development machine: 98 us a particle and frame on the
-        paper's 20-beam sensor, 448 us on 360 beams scored as 90; 172 and 200 us with PSO and DE)."""
+        """Particles x (scored beams / 20, plus iterations / 10 with a pose optimiser): the swarm's
+        moves add about one 20-beam update a particle whatever the beams (the noise suite's runs on
+        the development machine, median wall per particle and frame: the paper's 20-beam sensor 74 us
+        plain, +76 PSO, +106 DE; 360 beams scored as 90, 458 us plain, +55 PSO, +99 DE; recorded
+        logs alike), so an optimiser doubles a 20-beam run and adds a fifth to a 90-beam one."""
         n = super().relative_cost(params, beams)
         scored = max(1.0, min(float(beams), float(params.get("max_beams", 90))) / 20.0)
-        move = 1.0
+        move = 0.0
         if params.get("optimiser", "none") != "none":
-            move += 0.1 * float((params.get("optimiser_params") or {}).get("iterations", 10))
-        return n * scored * move
+            move = 0.1 * float((params.get("optimiser_params") or {}).get("iterations", 10))
+        return n * (scored + move)
 
     @dataclass
     class Config:

@@ -61,7 +61,7 @@ def warm_up(specs=None, announce: bool = False, dataset=None):
     timer = None
     if announce:
         timer = threading.Timer(ANNOUNCE_AFTER_S, lambda: print(f"compiling the numba kernels of {names}: once per install "
-                                                   "(a first fastslam run 10-14 s on 2 cores), cached for "
+                                                   "(a first fastslam run 8-11 s on 2 cores), cached for "
                                                    "later runs ...", file=sys.stderr, flush=True))
         timer.daemon = True
         timer.start()

@@ -16,11 +16,13 @@ def spec(estimator, sensor="reference", scene="scene_2", **params):
 def test_costs_follow_particles_beams_and_the_pose_optimiser():
     plain = _cost(spec("fastslam", particles=100))
     assert _cost(spec("fastslam", particles=10)) == pytest.approx(plain / 10)
-    # the optimiser's ten iterations double an update
+    # the optimiser's ten iterations double a 20-beam update
     assert _cost(spec("fastslam-pso", particles=100)) == pytest.approx(2 * plain)
     assert _cost(spec("fastslam-de", particles=100, **{"optimiser.iterations": 5})) == pytest.approx(1.5 * plain)
-    # 360 beams are scored as 90: 4.5 times the paper's 20
-    assert _cost(spec("fastslam", sensor="lidar-2d", particles=100)) == pytest.approx(4.5 * plain)
+    # 360 beams are scored as 90: 4.5 times the paper's 20; the optimiser adds as much as on 20 beams
+    wide = _cost(spec("fastslam", sensor="lidar-2d", particles=100))
+    assert wide == pytest.approx(4.5 * plain)
+    assert _cost(spec("fastslam-pso", sensor="lidar-2d", particles=100)) == pytest.approx(wide + plain)
     # the estimators without particles: a pose graph costs some thirty particles on 20 beams, the
     # odometry one (measured on the paper's suite: docs/reproducibility.md)
     graph = _cost(spec("graph-slam"))
