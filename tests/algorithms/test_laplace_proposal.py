@@ -190,7 +190,7 @@ def test_a_match_clamped_at_the_map_edge_leaves_a_finite_stencil_and_proposal():
     st, kn = np.zeros(7), np.zeros(7)
     st[6] = a_
     out = kc.call_climb(maps.pool, maps.table, 0, x, y, 0.0, sp, mm, vv, ranges, ca, sa, bidx, mp, 0.0125, 0.00625, 5, lo,
-                    hi, 0.0, prev[0], np.zeros(3), 0.0, 0.3, 0.0, 1.0, 1.0, 1.0, 1.0, st, kn, np.zeros(6))
+                        hi, 0.0, prev[0], np.zeros(3), 0.0, 0.3, 0.0, 1.0, 1.0, 1.0, 1.0, st, kn, np.zeros(6))
     assert (out[0], out[1]) != (x, y) and min(out[0] - lo[0], out[1] - lo[1]) == 0.0  # it moved onto the edge
     assert np.isfinite(st).all()
     h = np.array([0.1, 0.1, 0.05]) / 8

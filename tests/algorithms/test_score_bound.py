@@ -65,7 +65,7 @@ def test_a_neighbour_far_below_the_best_stops_early(room):
     # a view of the first beams only: its score bounds what the whole scan could still reach
     for n in (len(bidx) // 2, len(bidx)):
         got = kc.call_score_one(maps.pool, maps.table, 0, *off, ranges, ca, sa, bidx[:n].copy(), mp, 0.0,
-                           best * n / len(bidx))
+                                best * n / len(bidx))
         assert got[3] == -1
     # fewer beams scored than the scan has: the matched count it returns stops short of them all
     got = kc.call_score_one(maps.pool, maps.table, 0, *off, ranges, ca, sa, bidx, mp, 0.0, best)
@@ -99,6 +99,6 @@ def test_a_climb_moves_the_same_with_the_bound_as_without(room, ll_gain, step):
             stencil, known = np.zeros(7), np.zeros(7)
             stencil[6] = a_
             out.append(kc.call_climb(maps.pool, maps.table, 0, x, y, th, bl, m, v, ranges, ca, sa, bidx, mp, step[0],
-                                 step[1], 5, lo, hi, ll_gain, prev, np.zeros(3), rot1, trans, rot2, *stds, track,
-                                 stencil, known, np.zeros(6)))
+                                      step[1], 5, lo, hi, ll_gain, prev, np.zeros(3), rot1, trans, rot2, *stds, track,
+                                      stencil, known, np.zeros(6)))
         assert out[0] == out[1]
