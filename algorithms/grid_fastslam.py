@@ -124,6 +124,54 @@ def _check_fitness_call(poses, owners, n):
         raise FloatingPointError(f"fitness(poses, owners): a non-finite pose (row {k}: {poses[k].tolist()})")
 
 
+class _MapFitness:
+    """The fitness a pose optimiser climbs: ``f(poses (M, 3), owners (M,))``, pose m scored in the map of
+    particle ``owners[m]`` (default: pose m in particle m's), the paper's sum of the beams'
+    probabilities or (``fitness="loglik"``) the log-likelihood.
+
+    It also offers the built-in optimisers their iterations fused with its scoring, one kernel call
+    for PSO's iterations and one for each of DE's (``pso_iterations``, ``de_iteration``): the same
+    kernels in the same order, the same poses to the last bit, without an iteration's Python (on
+    the paper's 20-beam sensor, most of an optimiser's time). An optimiser of a user's calls it like
+    any function."""
+
+    FUSED = {"pso_iterations": "scoring.pso_scored", "de_iteration": "scoring.de_scored"}  # method: its kernel
+
+    def __init__(self, maps, ranges, ca, sa, bidx, mp, use_sum):
+        self.maps, self.ranges, self.ca, self.sa, self.bidx, self.mp = maps, ranges, ca, sa, bidx, mp
+        self.use_sum = use_sum
+
+    def __call__(self, poses, owners=None):
+        from .kernels import scoring as sc
+
+        poses = np.ascontiguousarray(poses, dtype=float)
+        owners = np.arange(len(poses), dtype=np.int64) if owners is None else np.asarray(owners, dtype=np.int64)
+        _check_fitness_call(poses, owners, self.maps.n)  # the kernels read a particle's map unchecked
+        ll, sp, _ = sc.score_poses(self.maps.pool, self.maps.table, owners, poses, self.ranges, self.ca, self.sa,
+                                   self.bidx, self.mp, not self.use_sum)
+        return sp if self.use_sum else ll
+
+    def _args(self, x):
+        if x.shape != (self.maps.n, 3) or not x.flags.c_contiguous:
+            raise ValueError(f"a fused swarm step takes the whole swarm, ({self.maps.n}, 3) C-ordered poses; "
+                             f"got {x.shape}")
+        return (self.maps.pool, self.maps.table, self.ranges, self.ca, self.sa, self.bidx, self.mp,
+                0.0 if self.use_sum else 1.0)
+
+    def pso_iterations(self, x, v, pbest, pbest_f, g, r, w, c1, c2, lo, hi) -> int:
+        """PSO's iterations (``r`` (iterations, 2, N, 3): each one's r1 and r2) on the swarm ``x``
+        of one pose per particle, in place; returns the swarm's best index."""
+        from .kernels.scoring import pso_scored
+
+        return int(pso_scored(*self._args(x), x, v, pbest, pbest_f, g, r, w, c1, c2, lo, hi))
+
+    def de_iteration(self, x, f, r, u, jrand, F, CR, lo, hi, trial, ft) -> None:
+        """One DE iteration on the swarm ``x`` of one pose per particle, in place."""
+        from .kernels.scoring import de_scored
+
+        de_scored(*self._args(x), x, f, r, u, jrand, F, CR, lo, hi, trial, ft)
+
+
 @ESTIMATORS.register("fastslam", "grid FastSLAM 2.0: scan matching, Gaussian proposal, adaptive resampling, best particle")
 class GridFastSLAM(Estimator):
     needs = frozenset({"scan", "odometry"})
@@ -389,25 +437,16 @@ class GridFastSLAM(Estimator):
                 out |= {"degeneracy.scan_information", "degeneracy.blind_fuse"}
         if c.optimiser != "none":
             out.add("scoring.score_poses")
-            out |= set(getattr(self.optimiser, "kernels", ()))
+            own = set(getattr(self.optimiser, "kernels", ()))
+            fused = _MapFitness.FUSED.get(getattr(self.optimiser, "fused_step", None))
+            if fused:  # the optimiser's iterations run in this fitness's kernel
+                own = (own - set(getattr(self.optimiser, "fused_replaces", ()))) | {fused}
+            out |= own
         return frozenset(out)
 
     # ------------------------------------------------------------------ helpers
     def _fitness(self, ranges):
-        from .kernels import scoring as sc
-
-        use_sum = self.config.fitness == "sum"
-        maps = self.maps
-
-        def f(poses, owners=None):
-            poses = np.ascontiguousarray(poses, dtype=float)
-            owners = np.arange(len(poses), dtype=np.int64) if owners is None else np.asarray(owners, dtype=np.int64)
-            _check_fitness_call(poses, owners, maps.n)  # the kernels read a particle's map unchecked
-            ll, sp, _ = sc.score_poses(maps.pool, maps.table, owners, poses, ranges, self.ca, self.sa, self.bidx, self.mp,
-                                       not use_sum)
-            return sp if use_sum else ll
-
-        return f
+        return _MapFitness(self.maps, ranges, self.ca, self.sa, self.bidx, self.mp, self.config.fitness == "sum")
 
     def _mapped(self, ranges):
         """The ranges the map integrates: a no-return beam (at or above the maximum range, or below

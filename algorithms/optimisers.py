@@ -56,6 +56,11 @@ def pose_diff(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 class PoseOptimiser:
     kernels: tuple = ()  # the numba kernels optimise() calls ("module.function" of algorithms.kernels)
+    # the method of the fitness that runs this optimiser's iterations fused with its scoring, where the
+    # fitness offers one (GridFastSLAM's does: ``pso_iterations``, ``de_iteration``); None: plain calls;
+    # and which of ``kernels`` it then no longer calls itself
+    fused_step: str | None = None
+    fused_replaces: tuple = ()
 
     @dataclass
     class Config:
@@ -80,6 +85,8 @@ class NoMove(PoseOptimiser):
 @OPTIMISERS.register("pso", "particle swarm optimisation: inertia w, accelerations c1, c2, zero initial velocity; returns each member's best")
 class PSO(PoseOptimiser):
     kernels = ("swarm.pso_step", "swarm.pso_keep_best")
+    fused_step = "pso_iterations"
+    fused_replaces = kernels
 
     @dataclass
     class Config:
@@ -105,6 +112,12 @@ class PSO(PoseOptimiser):
         g = int(np.argmax(pbest_f))
         evals = n
         lo_, hi_ = _bounds(lo, hi)
+        fused = getattr(fitness, self.fused_step, None) if self.fused_step else None
+        if fused is not None:
+            # the same draws in the same order: r1 then r2 of each iteration, as the loop below takes them
+            r = rng.random((c.iterations, 2, n, 3))
+            fused(x, v, pbest, pbest_f, g, r, float(c.w), float(c.c1), float(c.c2), lo_, hi_)
+            return OptimiseResult(pbest, f0, pbest_f, evals + c.iterations * n)
         for _ in range(c.iterations):
             r1 = rng.random((n, 3))
             r2 = rng.random((n, 3))
@@ -134,6 +147,8 @@ def _three_partners(n, idx, rng):
 @OPTIMISERS.register("de", "differential evolution DE/rand/1/bin with scale F and crossover CR; greedy selection")
 class DifferentialEvolution(PoseOptimiser):
     kernels = ("swarm.clashing_rows", "swarm.skip_own_index", "swarm.de_trial", "swarm.de_select")
+    fused_step = "de_iteration"
+    fused_replaces = ("swarm.de_trial", "swarm.de_select")
 
     @dataclass
     class Config:
@@ -164,14 +179,19 @@ class DifferentialEvolution(PoseOptimiser):
         idx = np.arange(n)
         lo_, hi_ = _bounds(lo, hi)
         trial = np.empty_like(x)
+        fused = getattr(fitness, self.fused_step, None) if self.fused_step else None
+        ft = np.empty(n)
         for _ in range(c.iterations):
             # three distinct partners, all different from i
             r = _three_partners(n, idx, rng)
             u = rng.random((n, 3))
             jrand = rng.integers(0, 3, size=n)  # the coordinate every trial takes from its mutant
+            evals += n
+            if fused is not None:  # the three steps below in one kernel call
+                fused(x, f, r, u, jrand, float(c.F), float(c.CR), lo_, hi_, trial, ft)
+                continue
             # trial = clip(where(u < CR or jrand, x[r0] + F (x[r1] - x[r2]), x)): numpy's arithmetic, fused
             de_trial(x, r, u, jrand, float(c.F), float(c.CR), lo_, hi_, trial)
             ft = np.ascontiguousarray(fitness(trial), dtype=float)
-            evals += n
             de_select(x, f, trial, ft)  # a trial at least as fit replaces its member
         return OptimiseResult(x, f0, f, evals)

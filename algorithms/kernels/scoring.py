@@ -22,6 +22,7 @@ from ._jit import INNER, PARALLEL
 
 from .motion import _wrap, decompose, log_motion_density, motion_stds
 from .raycast import dda_init, dda_step
+from .swarm import de_select, de_trial, pso_keep_best, pso_step
 from .tilemap import HITS, LOGODDS, STAMP, SUM_X, SUM_Y, TILE_MASK, TILE_SHIFT, tile_get
 
 # indices into the model parameter array; OLDEST > 0: only cells first hit at a stamp below it count
@@ -253,6 +254,42 @@ def score_poses(pool, table, owners, poses, ranges, ca, sa, bidx, mp, want_log=T
         sp[m] = b
         fr[m] = c / v if v > 0 else 0.0
     return ll, sp, fr
+
+
+@njit(cache=True, **INNER)
+def _score_swarm(pool, table, x, ranges, ca, sa, bidx, mp, want_log, f):
+    """``score_poses`` of swarm member m in particle m's own map, into ``f``: the log-likelihood
+    with ``want_log`` (1.0), else the sum of the beams' probabilities."""
+    for m in range(x.shape[0]):
+        a, b, _, _ = score_one(pool, table, m, x[m, 0], x[m, 1], x[m, 2], ranges, ca, sa, bidx, mp, want_log,
+                               NO_BOUND)
+        f[m] = a if want_log != 0.0 else b
+
+
+@njit(cache=True)
+def pso_scored(pool, table, ranges, ca, sa, bidx, mp, want_log, x, v, pbest, pbest_f, g, r, w, c1, c2, lo, hi):
+    """The PSO iterations of ``algorithms.optimisers.PSO`` with this module's fitness, in one call:
+    for each ``r[it]`` (its two random arrays r1, r2), ``pso_step``, the moved members scored in
+    their own particles' maps, ``pso_keep_best``. In place on x, v, pbest, pbest_f; returns the
+    swarm's best index. The same kernels in the same order as the Python loop, so the same poses
+    to the last bit; only the Python between them is gone (an iteration on the paper's 20-beam
+    sensor was mostly that)."""
+    f = np.empty(x.shape[0])
+    for it in range(r.shape[0]):
+        pso_step(x, v, pbest, g, r[it, 0], r[it, 1], w, c1, c2, lo, hi)
+        _score_swarm(pool, table, x, ranges, ca, sa, bidx, mp, want_log, f)
+        g = pso_keep_best(x, f, pbest, pbest_f)
+    return g
+
+
+@njit(cache=True)
+def de_scored(pool, table, ranges, ca, sa, bidx, mp, want_log, x, f, r, u, jrand, F, CR, lo, hi, trial, ft):
+    """One DE iteration of ``algorithms.optimisers.DifferentialEvolution`` with this module's
+    fitness: ``de_trial``, the trials scored in their members' maps (into ``ft``), ``de_select``.
+    (The partners' draws stay in Python: they redraw clashing rows from the run's Generator.)"""
+    de_trial(x, r, u, jrand, F, CR, lo, hi, trial)
+    _score_swarm(pool, table, trial, ranges, ca, sa, bidx, mp, want_log, ft)
+    de_select(x, f, trial, ft)
 
 
 @njit(cache=True, **INNER)

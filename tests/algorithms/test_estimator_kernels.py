@@ -72,8 +72,10 @@ def test_the_names_follow_the_configuration():
     assert "scoring.laplace_proposal" not in at_mode and "scoring.score_poses" not in at_mode
     assert "degeneracy.blind_fuse" not in named("fastslam", blind_ratio=0.0)
     assert "scoring.laplace_proposal" in named("fastslam", proposal_fit="laplace")
-    assert {"scoring.score_poses", "swarm.pso_step"} <= named("fastslam-pso")
-    assert {"scoring.score_poses", "swarm.de_trial"} <= named("fastslam-de")
+    # the optimisers' iterations run in the fitness's own kernels; DE still draws its partners itself
+    pso, de = named("fastslam-pso"), named("fastslam-de")
+    assert {"scoring.score_poses", "scoring.pso_scored"} <= pso and "swarm.pso_step" not in pso
+    assert {"scoring.score_poses", "scoring.de_scored", "swarm.clashing_rows"} <= de and "swarm.de_trial" not in de
     assert "scoring.scan_match" not in named("fastslam", match=False)
     assert ESTIMATORS.create("odometry").kernels() is None  # an estimator that does not say
 

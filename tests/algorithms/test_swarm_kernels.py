@@ -100,3 +100,50 @@ def test_the_optimisers_leave_the_callers_poses_and_draw_the_same_numbers(cls):
     ref(cls().config, poses.copy(), bumpy, LO, HI, b)
     np.testing.assert_array_equal(poses, before)
     assert a.random() == b.random()  # the Generator is left where the numpy code left it
+
+
+@pytest.mark.parametrize("fitness_kind", ["sum", "loglik"])
+@pytest.mark.parametrize("cls", [PSO, DifferentialEvolution])
+def test_the_grid_fitness_fused_iterations_move_the_swarm_as_its_plain_calls(cls, fitness_kind):
+    """GridFastSLAM's fitness runs PSO's iterations (or each DE iteration) in one kernel with its own
+    scoring: the swarm must end where the optimiser's plain loop over the same fitness, called as a
+    function, leaves it, from the same draws, in the particles' own maps part-way through a run."""
+    from algorithms import ESTIMATORS
+    from bench.data.simulate import dataset_for
+
+    ds = dataset_for("scene_1", seed=0, sensor="reference").truncated(60)
+    est = ESTIMATORS.create("fastslam", particles=12, fitness=fitness_kind)
+    est.reset(ds.setup(), np.random.default_rng(0))
+    for frame in ds.frames():
+        est.step(frame)
+    fitness = est._fitness(np.ascontiguousarray(frame.ranges, dtype=float))
+    fused_calls = []
+    fused = getattr(fitness, cls.fused_step)
+    setattr(fitness, cls.fused_step, lambda *a: fused_calls.append(1) or fused(*a))
+    poses = est.poses + np.random.default_rng(4).normal(0.0, [0.3, 0.3, 0.2], est.poses.shape)
+    opt = cls(cls.Config(iterations=7))
+    a, b = np.random.default_rng(11), np.random.default_rng(11)
+    got = opt.optimise(poses.copy(), fitness, est.lo, est.hi, a)
+    ref = opt.optimise(poses.copy(), lambda p, owners=None: fitness(p, owners), est.lo, est.hi, b)
+    assert fused_calls, "the fused iterations were not used"
+    assert np.isfinite(got.fitness_after).all() and (got.fitness_after > got.fitness_before).any()  # it did move
+    for x, y in zip((got.poses, got.fitness_before, got.fitness_after), (ref.poses, ref.fitness_before, ref.fitness_after)):
+        np.testing.assert_array_equal(x, y)
+    assert got.evaluations == ref.evaluations
+    assert a.random() == b.random()  # the same numbers drawn
+
+
+def test_a_fused_step_takes_the_whole_swarm():
+    from algorithms import ESTIMATORS
+    from bench.data.simulate import dataset_for
+
+    ds = dataset_for("scene_1", seed=0, sensor="reference").truncated(3)
+    est = ESTIMATORS.create("fastslam", particles=6)
+    est.reset(ds.setup(), np.random.default_rng(0))
+    for frame in ds.frames():
+        est.step(frame)
+    fitness = est._fitness(np.ascontiguousarray(frame.ranges, dtype=float))
+    x = np.ascontiguousarray(est.poses[:4])
+    with pytest.raises(ValueError, match=r"whole swarm, \(6, 3\)"):
+        fitness.pso_iterations(x, np.zeros_like(x), x.copy(), np.zeros(4), 0, np.zeros((1, 2, 4, 3)), 0.5, 1.5, 1.5,
+                               np.zeros(2), np.ones(2))
