@@ -77,10 +77,23 @@ def environment() -> str:
     return "; ".join(parts)
 
 
+def compiler_cpu() -> str:
+    """The processor numba compiles the kernels for (LLVM's name of the host: 'znver5', 'skylake-avx512'),
+    or '' where llvmlite cannot tell. Its machine code, and so the last digits of a result, can differ
+    between two processors that ``/proc/cpuinfo`` names alike ('AMD EPYC')."""
+    try:
+        from llvmlite import binding
+
+        return str(binding.get_host_cpu_name() or "")
+    except Exception:  # an llvmlite without the call: the model name alone
+        return ""
+
+
 @functools.lru_cache(maxsize=1)
 def machine() -> str:
-    """The processor a run ran on and the cores it could use ('AMD EPYC, 2 cores'): CPU times
-    compare only within one machine, and the code version and library versions do not say which."""
+    """The processor a run ran on, the processor numba compiled for, and the cores the run could use
+    ('AMD EPYC (znver5), 2 cores'): CPU times compare only within one machine, a result's last digits
+    only within one compiler target, and the code version and library versions say neither."""
     import os
     import platform
 
@@ -98,6 +111,9 @@ def machine() -> str:
         cores = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
         cores = os.cpu_count() or 0
+    target = compiler_cpu()
+    if target and target.lower() not in model.lower():
+        model = f"{model} ({target})"
     return f"{model}, {cores} core{'s' if cores != 1 else ''}"
 
 

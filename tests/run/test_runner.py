@@ -1,5 +1,6 @@
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -114,6 +115,26 @@ def test_the_report_says_which_machine_its_runs_ran_on():
     two = machine_note(pd.DataFrame({"machine": ["AMD EPYC, 2 cores", "AMD EPYC, 2 cores", "Apple M2, 8 cores", None]}))
     assert "AMD EPYC, 2 cores (2 runs)" in two and "Apple M2, 8 cores (1 run)" in two and "not recorded (1 run)" in two
     assert machine_note(pd.DataFrame({"machine": [None]})) == "" and machine_note(pd.DataFrame({"ate_rmse": [0.1]})) == ""
+
+
+def test_a_run_records_the_processor_numba_compiled_for(monkeypatch):
+    """Two processors /proc/cpuinfo names alike ('AMD EPYC') can get other machine code from numba, and
+    a chaotic run's result with it: the record names LLVM's target beside the model."""
+    from llvmlite import binding
+
+    from bench.run import plugins
+
+    target = binding.get_host_cpu_name()
+    assert plugins.compiler_cpu() == target
+    plugins.machine.cache_clear()
+    try:
+        named = plugins.machine()
+        assert re.fullmatch(r".+, \d+ cores?", named) and (f"({target})" in named or target.lower() in named.lower())
+        monkeypatch.setattr(plugins, "compiler_cpu", lambda: "")  # an llvmlite that cannot tell
+        plugins.machine.cache_clear()
+        assert plugins.machine() == named.replace(f" ({target})", "")
+    finally:
+        plugins.machine.cache_clear()
 
 
 @pytest.mark.slow
