@@ -8,8 +8,18 @@ that loads or compiles the kernels) and measures the whole command's CPU time (u
 the operating system counts it for the child process), its wall time, the estimator's own update
 CPU and the relation error from the run's record. Given ``--gfs`` (the offline runner of
 OpenSLAM-org/openslam_gmapping), it then runs GMapping on the same log's CARMEN file with 30
-particles and measures it the same way; without it, it compares with the GMapping figure measured
-on the development machine (bench/report/reference.toml, ``gmapping_30_whole_log``), and says so.
+particles and measures it the same way; without it, it compares with the GMapping figures measured
+back to back on the development machine (bench/report/reference.toml, ``gmapping_30_whole_log``),
+and says so: a figure from another machine, so a rough one.
+
+gfs_nogui runs the filter in a thread of its own while its main thread, once it has read the log,
+polls that thread's events without sleeping: its process CPU is about twice the filter's work. So
+GMapping's threads are sampled from ``/proc`` ten times a second, and both figures are given: the
+whole process (what the operating system counts) and GMapping's own work (the main thread's CPU
+until the filter thread starts, its configuration read, plus the filter thread's, which reads the
+log as it goes; sampled, so within a tenth of a second). The ratio is
+given against each; the second is the fair one. Its processed scans are the ``FRAME`` records of
+the ``.gfs`` file it writes.
 """
 from __future__ import annotations
 
@@ -61,13 +71,55 @@ def carmen_for(log: str, out: Path) -> Path:
     return path
 
 
+def _thread_cpu(pid: int) -> dict[int, float]:
+    """{thread id: user + system CPU s} of a running process's threads (empty once it is gone)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    out = {}
+    try:
+        tids = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        return out
+    for tid in tids:
+        try:
+            rest = Path(f"/proc/{pid}/task/{tid}/stat").read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        out[int(tid)] = (int(rest[11]) + int(rest[12])) / tick  # utime, stime: fields 14 and 15
+    return out
+
+
 def run_gmapping(gfs: str, log: str, carmen: str | None, extra: list[str], out: Path) -> dict:
     carmen = Path(carmen) if carmen else carmen_for(log, out)
-    cmd = [gfs, "-filename", str(carmen), "-outfilename", str(out / f"{log}.gfs"), "-particles", "30", *extra]
-    cpu, wall, p = timed(cmd)
+    gfs_out = out / f"{log}.gfs"
+    cmd = [str(Path(gfs).resolve()), "-filename", str(Path(carmen).resolve()), "-outfilename", str(gfs_out.resolve()),
+           "-particles", "30", *extra]
+    work = out / f"{log}-gfs-cwd"  # it writes rawpath.dat and one file per particle where it runs
+    work.mkdir(parents=True, exist_ok=True)
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    log_file = (work / "gfs_nogui.err").open("w+")  # a file, not a pipe: it writes much, and a full pipe stalls it
+    p = subprocess.Popen(cmd, cwd=work, stdout=subprocess.DEVNULL, stderr=log_file, text=True)
+    loading = None  # the main thread's CPU when the filter thread first shows: its configuration read
+    seen: dict[int, float] = {}  # each thread's CPU at its last sample (the filter thread ends before the process)
+    while p.poll() is None:
+        now = _thread_cpu(p.pid)
+        if loading is None and len(now) > 1:
+            loading = now.get(p.pid, 0.0)
+        seen.update(now)
+        time.sleep(0.1)
+    log_file.seek(0)
+    err = log_file.read()
+    log_file.close()
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     if p.returncode != 0:
-        raise SystemExit(f"{' '.join(cmd)} failed ({p.returncode}):\n{p.stderr[-2000:]}")
-    return {"cpu_s": cpu, "wall_s": wall, "source": "measured now: " + " ".join(cmd)}
+        raise SystemExit(f"{' '.join(cmd)} failed ({p.returncode}):\n{err[-2000:]}")
+    filter_thread = max((v for t, v in seen.items() if t != p.pid), default=float("nan"))
+    own = (loading or 0.0) + filter_thread
+    frames = sum(1 for line in gfs_out.open(errors="replace") if line.startswith("FRAME")) if gfs_out.exists() else None
+    return {"cpu_s": cpu, "wall_s": wall, "own_cpu_s": own, "loading_cpu_s": loading, "filter_thread_cpu_s": filter_thread,
+            "processed_scans": frames, "source": "measured now: " + " ".join(cmd)}
 
 
 def reference_gmapping(log: str) -> dict | None:
@@ -75,7 +127,8 @@ def reference_gmapping(log: str) -> dict | None:
     r = ref.get(log)
     if r is None:
         return None
-    return {"cpu_s": r["CPU (s)"], "wall_s": r["wall (s)"], "processed_scans": r["processed scans"],
+    return {"cpu_s": r["CPU (s)"], "own_cpu_s": r.get("own work CPU (s)"), "wall_s": r["wall (s)"],
+            "processed_scans": r["processed scans"], "loading_cpu_s": None, "filter_thread_cpu_s": None,
             "source": f"reference figure ({r['measured']}), not rerun: pass --gfs to measure it here"}
 
 
@@ -95,14 +148,22 @@ def main(argv=None) -> int:
             ours = run_ours(log, args.seed, Path(tmp) / log)
             gm = run_gmapping(args.gfs, log, args.carmen, args.gfs_arg, Path(tmp)) if args.gfs else reference_gmapping(log)
             row = {"log": log, "seed": args.seed, "fastslam": ours, "gmapping": gm,
-                   "ratio": ours["cpu_s"] / gm["cpu_s"] if gm else None}
+                   "ratio": ours["cpu_s"] / gm["cpu_s"] if gm else None,
+                   "ratio_own": ours["cpu_s"] / gm["own_cpu_s"] if gm and gm.get("own_cpu_s") else None}
             rows.append(row)
             print(f"{log}: fastslam-bench slam -e fastslam (seed {args.seed}): {ours['cpu_s']:.1f} CPU s for the whole command "
                   f"({ours['update_cpu_s']:.1f} s in its {ours['processed_scans']} updates), {ours['wall_s']:.1f} s wall, "
                   f"relation error {ours['rel_trans_mean']:.4f} m, {ours['rel_rot_mean']:.2f} deg")
             if gm:
                 print(f"{log}: GMapping, 30 particles: {gm['cpu_s']:.1f} CPU s, {gm['wall_s']:.1f} s wall ({gm['source']})")
-                print(f"{log}: ratio {row['ratio']:.2f}x GMapping's CPU time for the whole log")
+                if row["ratio_own"] is not None:
+                    how = (f"its set-up {gm['loading_cpu_s'] or 0:.1f} s, its filter thread {gm['filter_thread_cpu_s']:.1f} s, "
+                           if gm.get("filter_thread_cpu_s") is not None else "")
+                    print(f"{log}: GMapping's own work {gm['own_cpu_s']:.1f} CPU s ({how}{gm['processed_scans']} processed "
+                          f"scans; the rest is gfs_nogui's main thread polling)")
+                    print(f"{log}: ratio {row['ratio_own']:.2f}x GMapping's own work, {row['ratio']:.2f}x its process's CPU")
+                else:
+                    print(f"{log}: ratio {row['ratio']:.2f}x GMapping's CPU time for the whole log")
             else:
                 print(f"{log}: no GMapping figure for this log: pass --gfs to measure one")
     if args.json:
