@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 FAKE_GFS = textwrap.dedent("""\
     #!{python}
-    import sys, threading
+    import sys, threading, time
     args = dict(zip(sys.argv[1::2], sys.argv[2::2]))
     assert args["-particles"] == "30"
     done = threading.Event()
@@ -21,9 +21,9 @@ FAKE_GFS = textwrap.dedent("""\
     def filter_thread():
         with open(args["-filename"]) as log, open(args["-outfilename"], "w") as out:
             for line in log:
-                x = 0
-                for i in range(200000):  # an update's work
-                    x += i * i
+                x, t0 = 0, time.thread_time()
+                while time.thread_time() - t0 < 0.15:  # an update's work: 0.15 s of this thread's CPU
+                    x += 1
                 out.write(f"FRAME {{x}}\\n")
                 sys.stderr.write("scan matched " * 5000 + "\\n")  # 65 kB a scan: more than a pipe holds
         done.set()
