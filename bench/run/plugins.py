@@ -78,13 +78,15 @@ def environment() -> str:
 
 
 def compiler_cpu() -> str:
-    """The processor numba compiles the kernels for (LLVM's name of the host: 'znver5', 'skylake-avx512'),
-    or '' where llvmlite cannot tell. Its machine code, and so the last digits of a result, can differ
-    between two processors that ``/proc/cpuinfo`` names alike ('AMD EPYC')."""
+    """The processor numba compiles the kernels for: the target a user set (``NUMBA_CPU_NAME``, e.g.
+    'generic'), else LLVM's name of the host ('znver5', 'skylake-avx512'); '' where neither can tell.
+    Its machine code, and so the last digits of a result, can differ between two processors that
+    ``/proc/cpuinfo`` names alike ('AMD EPYC')."""
     try:
+        import numba
         from llvmlite import binding
 
-        return str(binding.get_host_cpu_name() or "")
+        return str(numba.config.CPU_NAME or binding.get_host_cpu_name() or "")
     except Exception:  # an llvmlite without the call: the model name alone
         return ""
 

@@ -124,8 +124,14 @@ def test_a_run_records_the_processor_numba_compiled_for(monkeypatch):
 
     from bench.run import plugins
 
+    import numba
+
     target = binding.get_host_cpu_name()
+    monkeypatch.setattr(numba.config, "CPU_NAME", None)
     assert plugins.compiler_cpu() == target
+    monkeypatch.setattr(numba.config, "CPU_NAME", "generic")  # NUMBA_CPU_NAME: the target a user pinned
+    assert plugins.compiler_cpu() == "generic"
+    monkeypatch.setattr(numba.config, "CPU_NAME", None)
     plugins.machine.cache_clear()
     try:
         named = plugins.machine()
