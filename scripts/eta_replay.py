@@ -1,6 +1,6 @@
 """How well a suite's progress bar foretells its end: the finished runs of a results folder replayed
-on J workers in the order ``fastslam-bench run`` gives them (the longest first by their estimated
-cost), each taking the wall time it took. At fractions of the replayed suite's wall time it prints
+on J workers in the order ``fastslam-bench run`` gives them (``bench.run.schedule.order_runs``: the
+longest first by their estimated cost, the runs a report pairs one after the other), each taking the wall time it took. At fractions of the replayed suite's wall time it prints
 the end the bar would show then (elapsed x total / done), over the real end: 1.00 is exact.
 
     python scripts/eta_replay.py results/paper results/noise
@@ -41,9 +41,10 @@ def load_runs(folder: Path):
 
 def replay(runs, jobs: int, weight) -> list[tuple[float, float]]:
     """(elapsed, foretold end) at each run's end, both over the replayed suite's wall time."""
-    from bench.run.schedule import _cost
+    from bench.run.schedule import order_runs
 
-    order = sorted(runs, key=lambda r: -_cost(r[0]))
+    wall_of = {k: w for k, (_, w) in enumerate(runs)}
+    order = [(spec, wall_of[k]) for k, spec in order_runs([(k, spec) for k, (spec, _) in enumerate(runs)])]
     free = [0.0] * jobs
     ends = []
     for spec, wall in order:  # each run goes to the worker free first

@@ -63,7 +63,7 @@ def run_specs(specs, out, jobs: int | None = None, scheduler: str | None = None,
             failed_done += status[rid] in FAILED_STATUSES
             continue
         todo.append((rid, s))
-    todo.sort(key=lambda item: -_cost(item[1]))  # longest first: the pool's tail stays short
+    todo = order_runs(todo)  # longest first, the runs a report compares side by side
     summary = {"total": len(seen), "duplicates": len(specs) - len(seen), "skipped_done": len(seen) - len(todo),
                "failed_done": failed_done, "retried": sum(1 for rid, _ in todo if rid in retry),
                "ok": 0, "failed": 0, "skipped": 0, "timeout": 0, "unavailable": {}}
@@ -193,6 +193,32 @@ def _cost(spec) -> float:
     if not math.isfinite(per_frame) or per_frame <= 0:
         per_frame = Estimator.relative_cost(params, beams)
     return frames * per_frame
+
+
+def pair_key(spec) -> tuple:
+    """What a report pairs runs on (``bench.report.stats.paired``: the dataset, sensor, noise, seed
+    and particle count): the runs of one key differ only in their estimator."""
+    return spec.data, spec.seed, dict(spec.params).get("particles")
+
+
+def order_runs(todo, cost=None) -> list:
+    """``todo`` ((run id, spec) pairs) in the order a suite runs them: the longest first (the
+    pool's tail stays short), but by pair (``pair_key``): the runs a report compares on the same
+    data and seed go one after the other, longest first among them, the pairs ordered by their
+    longest run. The machine's speed drifts within an hour (by up to 1.5x on the development
+    machine), so estimators run at opposite ends of a suite would have their CPU times compared
+    across the drift; adjacent, on a pool, they run at nearly the same time."""
+    cost = cost or _cost
+    c = {rid: cost(spec) for rid, spec in todo}
+    groups: dict = {}
+    for rid, spec in todo:
+        groups.setdefault(pair_key(spec), []).append((rid, spec))
+    for g in groups.values():
+        g.sort(key=lambda item: -c[item[0]])
+    out = []
+    for g in sorted(groups.values(), key=lambda g: -c[g[0][0]]):
+        out.extend(g)
+    return out
 
 
 def _worker_main(conn, threads, plugins):

@@ -120,3 +120,20 @@ def test_the_run_command_says_how_long_it_took(tmp_path, capsys):
     rc, _, err = run_cli(capsys, "run", p, "-o", tmp_path / "res", "--no-report", "-q")
     assert rc == 0
     assert re.search(r"^done in \d+\.\d s: 2 ok, 0 failed, 0 timed out, 0 skipped, 0 already done$", err, re.M), err
+
+
+def test_a_suite_runs_the_runs_a_report_pairs_one_after_the_other_longest_first():
+    # ordered by cost alone (PSO and DE cost alike), every PSO run of a particle count would go
+    # before every DE run of it, and a drifting machine's speed would enter each CPU pair
+    from bench.run.schedule import order_runs
+
+    def run(e, seed, n):
+        return f"{e}/{seed}/{n}", RunSpec("t", "e", e, (("particles", n),), DataSpec("scene", "scene_2", sensor="reference"), seed)
+
+    todo = [run(e, s, n) for e in ("fastslam-pso", "fastslam-de", "fastslam") for s in range(3) for n in (10, 100)]
+    names = [rid for rid, _ in order_runs(todo)]
+    assert sorted(names) == sorted(rid for rid, _ in todo)
+    for k in range(0, len(names), 3):  # each pair key's three runs together, the dearest first
+        assert len({r.split("/", 1)[1] for r in names[k:k + 3]}) == 1, names[k:k + 3]
+        assert [r.split("/")[0] for r in names[k:k + 3]][2] == "fastslam"  # the cheapest (PSO and DE cost alike)
+    assert all(r.endswith("/100") for r in names[:9]) and all(r.endswith("/10") for r in names[9:])
