@@ -90,13 +90,17 @@ REAL_ODOM_WEIGHT = 0.1  # without submap factors: Intel 0.048 m, ACES 0.047 m (d
 PRECISE_SUBMAP_FACTORS = True
 ODOM_WEIGHT_SUBMAP = 1.0
 SIM_ODOM_WEIGHT = 10.0  # scene_2 lidar-2d ATE 0.29 m against 2.28 m with 0.1; scene_1 reference 0.40 against 0.47
-# the loop factors' Cauchy parameter (whitened units). Recorded data: 1. A real scan's beam errors are
-# correlated (the same wall, the same calibration), so a loop's Hessian overstates its certainty and
-# true loops and the aliased false ones alike read many sigmas off; with 3 a few dozen false loops
-# among Intel's 900 held the graph (0.285 m on gtsam 4.3.0, 0.045 m on 4.3a2: a knife edge), with 1
-# Intel reads 0.042 m and ACES 0.046 m on both releases (docs/graph-slam.md). Simulation: 3 (1 rejected
-# true loops on scene_1 with the paper's sensor: end error 1.21 m against 0.41 m)
-REAL_ROBUST_K = 1.0
+# the loop factors' Cauchy parameter (whitened units). Recorded data: 3, as in simulation. A real
+# scan's beam errors are correlated, so a loop's Hessian overstates its certainty and a true loop
+# reads many sigmas off a drifted chain. With k = 1 Cauchy then gives the true loops of a long
+# corridor next to no weight, their corrections never shrink, and whether the chain comes back
+# turns on the last digits: ACES read 0.040 or 0.101 m by the processor, and over 0.08 m in 5 of 10
+# runs with harmless settings changed (iSAM2 updates, the confirmation's tolerance, the hit radius,
+# the reach), Intel 0.080 m in one of 10; with 3, ACES 0.040-0.044 m in all 10 and Intel
+# 0.026-0.028 m in 8 (scripts/perturbation_spread.py, docs/graph-slam.md#a-knife-edge-on-aces). Before the loop confirmation and the final pass, k = 3
+# was Intel's knife edge instead (0.285 m on gtsam 4.3.0: a few dozen false loops held the graph).
+# Simulation: 3 (1 rejected true loops on scene_1 with the paper's sensor: end error 1.21 m against 0.41 m)
+REAL_ROBUST_K = 3.0
 # recorded data: a loop enters the graph once a loop to the same submap from one of the next 3 nodes
 # (about 1.5 m of travel) implies the same correction (0.1 m, 2 deg): it removed three quarters of
 # Intel's gross false loops (whitened residual over 30: 32 -> 8), Intel 0.0373 / ACES 0.0448 m on
@@ -186,7 +190,7 @@ class GraphSLAM(Estimator):
         loop_confirm_xy: float = 0.1  # m: how far the two corrections may move the node apart ...
         loop_confirm_theta: float = 2.0  # deg: ... and turn it
         robust: str = "cauchy"  # loop factors' kernel: cauchy, huber or none (Huber let a false loop move scene_1's nodes 0.64 m)
-        robust_k: float = -1.0  # the kernel's parameter (whitened units); -1: 1 on recorded data, 3 in simulation (REAL_ROBUST_K)
+        robust_k: float = -1.0  # the kernel's parameter (whitened units); -1: 3 (REAL_ROBUST_K, SIM_ROBUST_K: chosen apart, on different evidence)
         backend: str = "isam2"  # isam2 (incremental) or lm (Levenberg-Marquardt at each accepted loop)
         loop_updates: int = 3  # extra iSAM2 updates after an accepted loop
         final_pass: int = -1  # at the end of the data, match every node again in its nearest other submaps from its optimised pose and optimise once more with those constraints; -1: on for a precise sensor, off for a noisy one (PRECISE_FINAL_PASS)
