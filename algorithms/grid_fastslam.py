@@ -203,7 +203,7 @@ class GridFastSLAM(Estimator):
         sigma: float = 0.0  # likelihood std (m); 0: max(range sigma, map resolution), and on recorded data at least 0.15 m
         window: int = 0  # likelihood-field search window (cells); 0: from sigma
         subcell: bool = True  # a cell sits at the mean of the end points that hit it, not at its centre
-        front_check: int = -1  # match a beam only to cells seen from the free side (1 / 0); -1: when the range sigma is under a cell (GMapping's free-cell test; on recorded data 0 reads Intel better and ACES worse: docs/real-data.md#the-free-side-test)
+        front_check: int = -1  # match a beam only to cells seen from the free side (1 / 0; GMapping's free-cell test); -1: in simulation when the range sigma is under a cell (walls a cell thick), off on recorded data (walls blurred over cells: the test places a forward scan short; docs/real-data.md#the-free-side-test)
         z_hit: float = 0.95
         z_rand: float = 0.05
         z_short: float = 0.05
@@ -336,9 +336,14 @@ class GridFastSLAM(Estimator):
         mp[sc.GAIN] = c.gain
         mp[sc.SUBCELL] = 1.0 if c.subcell else 0.0
         # the free-side test needs end points that land in the surface's own cell: a noisy sensor
-        # (sigma of a cell or more) spreads them through thick walls, where it would reject most
+        # (sigma of a cell or more) spreads them through thick walls, where it would reject most. A
+        # recorded map's walls are blurred over two or three cells by the registration errors of the
+        # scans that built it (why its sigma is 0.15 m): there the test admits only the first layer
+        # and a forward-looking scan matches short. Off on recorded data: Intel seeds 0-11 mean
+        # 0.0295 m against 0.0315 with it (11 of 12 better), ACES 0.0453 against 0.0457, for a fifth
+        # less CPU (docs/real-data.md#the-free-side-test)
         precise = lid.range_sigma < res
-        front = c.front_check if c.front_check >= 0 else int(precise)
+        front = c.front_check if c.front_check >= 0 else int(precise and not rec)
         mp[sc.FRONT] = 1.0 if front else 0.0
         # with a precise sensor the likelihood is sharper than the proposal samples' spacing, so
         # the Gaussian fitted to them measures the spacing: keep the matched pose (GMapping), and

@@ -488,8 +488,10 @@ def test_the_likelihood_and_the_wall_test_follow_the_data_kind():
 
 @pytest.mark.parametrize("name", ["fastslam", "graph-slam"])
 def test_the_front_check_follows_the_sensor_and_can_be_turned_off(name):
-    """The free-side test is on by default for a sensor precise to under a cell (a simulated lidar-2d,
-    a recorded SICK), off for a noisy one (the paper's sensor: 0.3 m); front_check overrides it."""
+    """The free-side test is on by default for a sensor precise to under a cell (a simulated lidar-2d;
+    a recorded SICK for graph-slam, whose ACES breaks without it, but not for the filter, whose
+    matches it places short on a recorded map's blurred walls), off for a noisy one (the paper's
+    sensor: 0.3 m); front_check overrides it."""
     import dataclasses
 
     from algorithms.kernels import scoring as sc
@@ -498,8 +500,9 @@ def test_the_front_check_follows_the_sensor_and_can_be_turned_off(name):
     reference = dataset_for("scene_1", seed=0, sensor="reference").setup()
     real = dataclasses.replace(lidar, recorded=True)
     extra = {"particles": 2} if name == "fastslam" else {}
-    for setup, params, on in ((lidar, {}, 1.0), (reference, {}, 0.0), (real, {}, 1.0), (real, {"front_check": 0}, 0.0),
-                              (reference, {"front_check": 1}, 1.0)):
+    recorded = 1.0 if name == "graph-slam" else 0.0
+    for setup, params, on in ((lidar, {}, 1.0), (reference, {}, 0.0), (real, {}, recorded), (real, {"front_check": 0}, 0.0),
+                              (real, {"front_check": 1}, 1.0), (reference, {"front_check": 1}, 1.0)):
         est = ESTIMATORS.create(name, **extra, **params)
         est.reset(setup, np.random.default_rng(0))
         assert est.mp[sc.FRONT] == on, (setup.recorded, setup.lidar.range_sigma, params)
