@@ -26,8 +26,8 @@ def test_fastslam_closes_the_first_aces_loop_with_default_parameters(aces_slice)
     loops = ds.relations[(ds.relations[:, 1] - ds.relations[:, 0]) > 300]
     assert len(loops) >= 5  # the slice really holds loop-closure relations
     est = ESTIMATORS.create("fastslam")  # no parameters: 30 particles and the recorded-data defaults
-    # seed 0: one whose particles come back beyond the matcher's reach, so the loop search must act
-    est.reset(ds.setup(), np.random.default_rng(np.random.SeedSequence([0, 0xE57])))
+    # seed 1: one whose particles come back beyond the matcher's reach, so the loop search must act
+    est.reset(ds.setup(), np.random.default_rng(np.random.SeedSequence([1, 0xE57])))
     snaps = 0
     for f in ds.frames():
         est.step(f)
@@ -45,7 +45,10 @@ def test_fastslam_closes_the_first_aces_loop_with_default_parameters(aces_slice)
     # 0.0365-0.0377 m overall, 0.10-0.13 m on the loop pairs; seeds 1 and 2 closed by the search,
     # seed 0 came back close enough for the matcher (seed 1: 0.0377 m, 0.131 m, one closure). With 10
     # proposal samples at the mode (the default since), seeds 0-3: 0.0365-0.0394 m, 0.110-0.133 m;
-    # seeds 0 and 3 closed by the search (seed 0: 0.0387 m, 0.117 m, two closures), 1 and 2 by the matcher
+    # seeds 0 and 3 closed by the search (seed 0: 0.0387 m, 0.117 m, two closures), 1 and 2 by the matcher.
+    # With the free-side test off on recorded data (the default since), seeds 0-7: 0.0374-0.0404 m,
+    # 0.108-0.145 m on the loop pairs; 1, 2 and 4-7 closed by the search (seed 1: 0.0374 m, 0.126 m, one
+    # closure), 0 and 3 by the matcher
     assert snaps >= 1
     assert err["rel_trans_mean"] < 0.05, err
     assert err["rel_trans_mean"] < 0.6 * odo
