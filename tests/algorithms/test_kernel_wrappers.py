@@ -4,7 +4,9 @@ A wrapper unboxes every argument and is compiled and optimised with its kernel (
 climb takes 31), so a kernel only other kernels call is compiled with ``INNER``
 (``algorithms/kernels/_jit.py``). Read from the sources: a kernel Python code names outside a
 kernel (imports aside) needs its wrapper; one nothing but kernels (and the tests' own entry points,
-``kernel_calls.py``) calls goes without."""
+``kernel_calls.py``) calls goes without. Reading a kernel's ``py_func`` (its Python source, as
+``scripts/match_evaluations.py`` replays the matcher) or replacing the module's attribute calls no
+compiled kernel."""
 import ast
 import importlib
 from pathlib import Path
@@ -62,7 +64,14 @@ def _named_from_python(names) -> dict:
             self._named(node.id)
 
         def visit_Attribute(self, node):
-            self._named(node.attr)
+            if node.attr == "py_func":  # its Python source, not the compiled kernel
+                if isinstance(node.value, ast.Attribute):  # module.kernel.py_func: the module may be named
+                    self.generic_visit(node.value)
+                elif not isinstance(node.value, ast.Name):
+                    self.generic_visit(node)
+                return
+            if not isinstance(node.ctx, ast.Store):  # a module attribute replaced is not a call
+                self._named(node.attr)
             self.generic_visit(node)
 
     for d in CALLERS:
