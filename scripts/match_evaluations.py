@@ -179,7 +179,15 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.updates < 1 or args.start < 0:
         raise SystemExit("match_evaluations: need --updates >= 1 and --start >= 0")
-    r = measure(args.dataset, args.estimator, args.seed, args.start, args.updates, _parse_params(args.param), args.sensor)
+    from algorithms.registry import RegistryError
+    from bench.errors import BenchError
+
+    try:
+        r = measure(args.dataset, args.estimator, args.seed, args.start, args.updates, _parse_params(args.param),
+                    args.sensor)
+    except (BenchError, RegistryError, ValueError) as e:  # a bad dataset, estimator or setting: one line
+        print(f"match_evaluations: error: {e}", file=sys.stderr)
+        return 2
     if r["replay_mismatches"]:
         print(f"match_evaluations: the replayed matcher differs from the compiled one in {r['replay_mismatches']} "
               "calls", file=sys.stderr)

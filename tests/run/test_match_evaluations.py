@@ -33,3 +33,12 @@ def test_the_counts_are_of_the_replayed_updates_levels_and_models():
 def test_a_setting_reaches_the_counted_matcher():
     s = _counts("-p", "match_levels=2")
     assert [c["step_xy"] for c in s["climbs"]] == [0.1, 0.05]
+
+
+def test_a_bad_dataset_or_setting_is_one_line_naming_it():
+    for args in (["no_such_scene"], ["scene_1", "-p", "no_such_setting=1"]):
+        r = subprocess.run([sys.executable, str(ROOT / "scripts" / "match_evaluations.py"), *args],
+                           capture_output=True, text=True, timeout=300, cwd=ROOT)
+        assert r.returncode == 2 and r.stdout == ""
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and args[-1].split("=")[0] in lines[0]
