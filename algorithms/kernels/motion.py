@@ -26,9 +26,31 @@ VAR_FLOOR_TRANS = 1e-6
 SPOT_TURN = 0.02  # m: an increment shorter than this is a turn on the spot (see the module notes)
 
 
-@njit(cache=True, **INNER)
+TWO_PI = 2.0 * np.pi
+
+
+@njit(cache=True, fastmath=False, **INNER)
 def _wrap(a):
-    a = (a + np.pi) % (2.0 * np.pi) - np.pi
+    """``a`` wrapped into (-pi, pi]: ``(a + pi) % (2 pi) - pi``, pi for -pi.
+
+    Python's float modulo (numba's too) is a library ``fmod`` and a sign fix, 6 ns; an angle that is
+    at most one turn out of range (every one here but a corrupt one) takes one subtraction or addition
+    instead, whose result is the same to the bit: for x = a + pi in [2 pi, 4 pi) ``fmod`` is exact
+    and so is x - 2 pi (Sterbenz), and for x in [-2 pi, 0) the modulo is x + 2 pi rounded once, as
+    here. Any other angle keeps the modulo. ``fastmath=False``: so that no caller's fast math may fold
+    the two additions of pi into one (``tests/algorithms/test_wrap.py`` holds it to the modulo)."""
+    x = a + np.pi
+    if x >= 0.0:
+        if x >= TWO_PI:
+            if x < 2.0 * TWO_PI:
+                x = x - TWO_PI
+            else:
+                x = x % TWO_PI
+    elif x >= -TWO_PI:
+        x = x + TWO_PI
+    else:
+        x = x % TWO_PI
+    a = x - np.pi
     if a == -np.pi:
         a = np.pi
     return a
