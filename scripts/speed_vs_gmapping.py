@@ -2,6 +2,7 @@
 
     python scripts/speed_vs_gmapping.py                      # Intel, seed 0, defaults
     python scripts/speed_vs_gmapping.py --logs intel aces --gfs /path/to/gfs_nogui
+    python scripts/speed_vs_gmapping.py --gfs /path/to/gfs_nogui --repeat 3 -p proposal_samples=5
 
 For each log it runs ``fastslam-bench slam LOG -e fastslam --seed 0`` (after an untimed short run
 that loads or compiles the kernels) and measures the whole command's CPU time (user + system, as
@@ -20,6 +21,11 @@ until the filter thread starts, its configuration read, plus the filter thread's
 log as it goes; sampled, so within a tenth of a second). The ratio is
 given against each; the second is the fair one. Its processed scans are the ``FRAME`` records of
 the ``.gfs`` file it writes.
+
+A shared machine's speed drifts by a quarter within minutes, so one pair says little about a change of
+a few percent: ``--repeat N`` runs the pair N times per log, interleaved (ours, GMapping, ours, ...),
+and gives each pair's ratio and their median. ``-p KEY=VALUE`` passes a setting to ``fastslam`` (as
+``fastslam-bench slam -p``), to measure an alternative back to back with the same GMapping.
 """
 from __future__ import annotations
 
@@ -27,6 +33,7 @@ import argparse
 import json
 import os
 import resource
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -48,11 +55,13 @@ def timed(cmd, **kw) -> tuple[float, float, subprocess.CompletedProcess]:
     return cpu, wall, p
 
 
-def run_ours(log: str, seed: int, out: Path) -> dict:
+def run_ours(log: str, seed: int, out: Path, params: tuple = ()) -> dict:
     exe = [sys.executable, "-m", "bench.cli"]
-    subprocess.run(exe + ["slam", log, "-e", "fastslam", "--max-frames", "60", "-o", str(out / "warm")],
+    settings = [a for kv in params for a in ("-p", kv)]
+    subprocess.run(exe + ["slam", log, "-e", "fastslam", *settings, "--max-frames", "60", "-o", str(out / "warm")],
                    check=True, capture_output=True, text=True)
-    cpu, wall, p = timed(exe + ["slam", log, "-e", "fastslam", "--seed", str(seed), "--json", "-o", str(out / "run")])
+    cpu, wall, p = timed(exe + ["slam", log, "-e", "fastslam", *settings, "--seed", str(seed), "--json",
+                                "-o", str(out / "run")])
     if p.returncode != 0:
         raise SystemExit(f"fastslam-bench slam {log} failed:\n{p.stderr}")
     rec = json.loads(p.stdout)
@@ -140,35 +149,65 @@ def main(argv=None) -> int:
     ap.add_argument("--carmen", help="the CARMEN log GMapping reads (default: the registry's bag written as one)")
     ap.add_argument("--gfs-arg", action="append", default=[], help="an extra argument for gfs_nogui (repeat)")
     ap.add_argument("--json", help="write the figures here as JSON")
+    ap.add_argument("--repeat", type=int, default=1, help="pairs per log, interleaved (default 1)")
+    ap.add_argument("-p", "--param", action="append", default=[], help="KEY=VALUE for fastslam (repeat)")
     args = ap.parse_args(argv)
+    if args.repeat < 1:
+        raise SystemExit("speed_vs_gmapping: --repeat must be at least 1")
+    bad = [kv for kv in args.param if "=" not in kv]
+    if bad:
+        raise SystemExit(f"speed_vs_gmapping: -p wants KEY=VALUE, got {bad[0]!r}")
     os.chdir(ROOT)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for log in args.logs:
-            ours = run_ours(log, args.seed, Path(tmp) / log)
-            gm = run_gmapping(args.gfs, log, args.carmen, args.gfs_arg, Path(tmp)) if args.gfs else reference_gmapping(log)
-            row = {"log": log, "seed": args.seed, "fastslam": ours, "gmapping": gm,
-                   "ratio": ours["cpu_s"] / gm["cpu_s"] if gm else None,
-                   "ratio_own": ours["cpu_s"] / gm["own_cpu_s"] if gm and gm.get("own_cpu_s") else None}
-            rows.append(row)
-            print(f"{log}: fastslam-bench slam -e fastslam (seed {args.seed}): {ours['cpu_s']:.1f} CPU s for the whole command "
-                  f"({ours['update_cpu_s']:.1f} s in its {ours['processed_scans']} updates), {ours['wall_s']:.1f} s wall, "
-                  f"relation error {ours['rel_trans_mean']:.4f} m, {ours['rel_rot_mean']:.2f} deg")
-            if gm:
-                print(f"{log}: GMapping, 30 particles: {gm['cpu_s']:.1f} CPU s, {gm['wall_s']:.1f} s wall ({gm['source']})")
-                if row["ratio_own"] is not None:
-                    how = (f"its set-up {gm['loading_cpu_s'] or 0:.1f} s, its filter thread {gm['filter_thread_cpu_s']:.1f} s, "
-                           if gm.get("filter_thread_cpu_s") is not None else "")
-                    print(f"{log}: GMapping's own work {gm['own_cpu_s']:.1f} CPU s ({how}{gm['processed_scans']} processed "
-                          f"scans; the rest is gfs_nogui's main thread polling)")
-                    print(f"{log}: ratio {row['ratio_own']:.2f}x GMapping's own work, {row['ratio']:.2f}x its process's CPU")
-                else:
-                    print(f"{log}: ratio {row['ratio']:.2f}x GMapping's CPU time for the whole log")
-            else:
-                print(f"{log}: no GMapping figure for this log: pass --gfs to measure one")
+            pairs = []
+            # the log GMapping reads, written once for all the pairs
+            carmen = args.carmen or (str(carmen_for(log, Path(tmp))) if args.gfs else None)
+            for k in range(args.repeat):
+                row = _pair(args, log, carmen, Path(tmp) / f"{log}-{k}", k)
+                rows.append(row)
+                pairs.append(row)
+            if args.repeat > 1:
+                for key, what in (("ratio_own", "GMapping's own work"), ("ratio", "GMapping's process's CPU")):
+                    got = [r[key] for r in pairs if r[key] is not None]
+                    if got:
+                        print(f"{log}: median ratio to {what} over {len(got)} pairs {statistics.median(got):.2f}x "
+                              f"(pairs: {', '.join(f'{g:.2f}x' for g in got)})")
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=2))
     return 0
+
+
+def _pair(args, log: str, carmen: str | None, out: Path, k: int) -> dict:
+    """One pair, ours then GMapping's (or the stored figure), printed and returned as a row."""
+    ours = run_ours(log, args.seed, out, tuple(args.param))
+    gm = run_gmapping(args.gfs, log, carmen, args.gfs_arg, out) if args.gfs else reference_gmapping(log)
+    row = {"log": log, "seed": args.seed, "pair": k, "params": list(args.param), "fastslam": ours, "gmapping": gm,
+           "ratio": ours["cpu_s"] / gm["cpu_s"] if gm else None,
+           "ratio_own": ours["cpu_s"] / gm["own_cpu_s"] if gm and gm.get("own_cpu_s") else None}
+    _print_pair(row, args.seed)
+    return row
+
+
+def _print_pair(row: dict, seed: int) -> None:
+    log, ours, gm = row["log"], row["fastslam"], row["gmapping"]
+    name = "fastslam" + (f"[{','.join(row['params'])}]" if row["params"] else "")
+    print(f"{log}: fastslam-bench slam -e {name} (seed {seed}): {ours['cpu_s']:.1f} CPU s for the whole command "
+          f"({ours['update_cpu_s']:.1f} s in its {ours['processed_scans']} updates), {ours['wall_s']:.1f} s wall, "
+          f"relation error {ours['rel_trans_mean']:.4f} m, {ours['rel_rot_mean']:.2f} deg")
+    if gm:
+        print(f"{log}: GMapping, 30 particles: {gm['cpu_s']:.1f} CPU s, {gm['wall_s']:.1f} s wall ({gm['source']})")
+        if row["ratio_own"] is not None:
+            how = (f"its set-up {gm['loading_cpu_s'] or 0:.1f} s, its filter thread {gm['filter_thread_cpu_s']:.1f} s, "
+                   if gm.get("filter_thread_cpu_s") is not None else "")
+            print(f"{log}: GMapping's own work {gm['own_cpu_s']:.1f} CPU s ({how}{gm['processed_scans']} processed "
+                  f"scans; the rest is gfs_nogui's main thread polling)")
+            print(f"{log}: ratio {row['ratio_own']:.2f}x GMapping's own work, {row['ratio']:.2f}x its process's CPU")
+        else:
+            print(f"{log}: ratio {row['ratio']:.2f}x GMapping's CPU time for the whole log")
+    else:
+        print(f"{log}: no GMapping figure for this log: pass --gfs to measure one")
 
 
 if __name__ == "__main__":

@@ -62,3 +62,42 @@ def test_without_a_binary_the_stored_figures_say_where_they_come_from(script):
     ref = script.reference_gmapping("intel")
     assert ref["own_cpu_s"] < ref["cpu_s"] and "back to back" in ref["source"] and "--gfs" in ref["source"]
     assert script.reference_gmapping("no-such-log") is None
+
+
+def test_repeated_pairs_interleave_ours_and_gmappings_and_give_the_median(script, tmp_path, monkeypatch, capsys):
+    calls = []
+    cpu = iter([10.0, 12.0, 11.0])  # ours per pair; GMapping's own work is 40 s each time
+
+    def ours(log, seed, out, params=()):
+        calls.append(("ours", log, params))
+        return {"cpu_s": next(cpu), "wall_s": 1.0, "update_cpu_s": 9.0, "processed_scans": 100,
+                "rel_trans_mean": 0.03, "rel_rot_mean": 0.8}
+
+    def gmapping(gfs, log, carmen, extra, out):
+        calls.append(("gmapping", log, carmen))
+        return {"cpu_s": 80.0, "own_cpu_s": 40.0, "wall_s": 40.0, "source": "measured now", "loading_cpu_s": 0.1,
+                "filter_thread_cpu_s": 39.9, "processed_scans": 50}
+
+    monkeypatch.setattr(script, "run_ours", ours)
+    monkeypatch.setattr(script, "run_gmapping", gmapping)
+    carmen = tmp_path / "intel.log"
+    carmen.write_text("FLASER 1\n")
+    out = tmp_path / "rows.json"
+    assert script.main(["--gfs", "gfs_nogui", "--carmen", str(carmen), "--repeat", "3", "-p", "proposal_samples=5",
+                        "--json", str(out)]) == 0
+    assert [c[0] for c in calls] == ["ours", "gmapping"] * 3  # interleaved, not three of each
+    assert all(c[2] == ("proposal_samples=5",) for c in calls if c[0] == "ours")
+    assert all(c[2] == str(carmen) for c in calls if c[0] == "gmapping")
+    import json
+
+    rows = json.loads(out.read_text())
+    assert [r["pair"] for r in rows] == [0, 1, 2]
+    assert [r["ratio_own"] for r in rows] == [0.25, 0.3, 0.275]
+    text = capsys.readouterr().out
+    assert "median ratio to GMapping's own work over 3 pairs 0.28x" in text
+    assert "fastslam[proposal_samples=5]" in text
+
+
+def test_a_setting_without_a_value_is_refused(script):
+    with pytest.raises(SystemExit, match="KEY=VALUE"):
+        script.main(["-p", "proposal_samples"])
