@@ -40,19 +40,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 _PY_HELPERS = ("_levels", "_climb", "_clamp_pose", "_wrap")
 
 
-def _parse_params(items):
-    out = {}
-    for it in items:
-        if "=" not in it:
-            raise SystemExit(f"match_evaluations: -p wants KEY=VALUE, got {it!r}")
-        k, v = it.split("=", 1)
-        try:
-            out[k] = json.loads(v)
-        except json.JSONDecodeError:
-            out[k] = v
-    return out
-
-
 def measure(ref: str, estimator: str = "fastslam", seed: int = 0, start: int = 0, updates: int = 10,
             params: dict | None = None, sensor: str | None = None) -> dict:
     """The counts for ``updates`` filter updates after frame ``start`` (see the module's docstring)."""
@@ -62,9 +49,11 @@ def measure(ref: str, estimator: str = "fastslam", seed: int = 0, start: int = 0
     from algorithms import ESTIMATORS
     from bench.data.sources import open_dataset
 
+    from bench.run.specs import nest_params
+
     ds = open_dataset(ref, seed=seed, sensor=sensor)
     params = {"particles": 30, **(params or {})}
-    est = ESTIMATORS.create(estimator, **params)
+    est = ESTIMATORS.create(estimator, **nest_params(params))  # as `fastslam-bench slam -p` builds it
     est.reset(ds.setup(), np.random.default_rng(seed))
     frames = iter(ds.frames())
     k = 0
@@ -87,14 +76,14 @@ def measure(ref: str, estimator: str = "fastslam", seed: int = 0, start: int = 0
             stopped[key] += 1
         c, s = math.cos(th), math.sin(th)
         res, ox, oy = mp[sc.RES], mp[sc.OX], mp[sc.OY]
-        for b in bidx:
-            rr = ranges[b]
-            if rr >= mp[sc.MAXR] or rr < mp[sc.MINR] or rr != rr:
-                continue
-            state["beams"] += 1
-            bc = c * ca[b] - s * sa[b]
-            bs = s * ca[b] + c * sa[b]
-            cells.add((p, key[1], math.floor((y + rr * bs - oy) / res), math.floor((x + rr * bc - ox) / res)))
+        rr = ranges[bidx]
+        ok = (rr < mp[sc.MAXR]) & (rr >= mp[sc.MINR])  # (NaN fails both) the beams score_one scores
+        b = bidx[ok]
+        rr = rr[ok]
+        state["beams"] += len(b)
+        ci = np.floor((y + rr * (s * ca[b] + c * sa[b]) - oy) / res).astype(np.int64)
+        cj = np.floor((x + rr * (c * ca[b] - s * sa[b]) - ox) / res).astype(np.int64)
+        cells.update(zip([p] * len(b), [key[1]] * len(b), ci.tolist(), cj.tolist()))
         return r
 
     climb_py = sc._climb.py_func
@@ -109,11 +98,12 @@ def measure(ref: str, estimator: str = "fastslam", seed: int = 0, start: int = 0
         return out
 
     compiled = sc.scan_match
+    match_py = compiled.py_func
 
     def replay(*a):
         a = list(a)
         ref_out = compiled(*[x.copy() if isinstance(x, np.ndarray) else x for x in a])
-        mine = sc.scan_match_py(*a)
+        mine = match_py(*a)
         if not all(np.array_equal(u, v) for u, v in zip(ref_out, mine)):
             state["mismatch"] += 1
         start_poses = a[2]
@@ -125,7 +115,6 @@ def measure(ref: str, estimator: str = "fastslam", seed: int = 0, start: int = 0
 
     saved = {name: getattr(sc, name) for name in ("score_one", "scan_match", *_PY_HELPERS)}
     try:
-        sc.scan_match_py = compiled.py_func
         sc.score_one = counting
         for name in _PY_HELPERS:
             setattr(sc, name, getattr(sc, name).py_func)
@@ -142,7 +131,6 @@ def measure(ref: str, estimator: str = "fastslam", seed: int = 0, start: int = 0
     finally:
         for name, fn in saved.items():
             setattr(sc, name, fn)
-        del sc.scan_match_py
     n = max(1, state["particles"])
     total = sum(evals.values())
     cap = state["max_iter"]
@@ -170,7 +158,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("dataset", help="scene name, registry log (intel, aces), or a log / bag path")
     ap.add_argument("-e", "--estimator", default="fastslam")
-    ap.add_argument("-p", "--param", action="append", default=[], help="KEY=VALUE for the estimator (repeat)")
+    ap.add_argument("-p", "--param", action="append", default=[],
+                    help="KEY=VALUE for the estimator (repeat; optimiser.KEY=VALUE for its optimiser), as slam -p")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--sensor", default=None, help="a scene's sensor (e.g. lidar-2d); logs have their own")
     ap.add_argument("--start", type=int, default=0, help="frames run as usual before the counted updates")
@@ -180,6 +169,7 @@ def main(argv=None) -> int:
     if args.updates < 1 or args.start < 0:
         raise SystemExit("match_evaluations: need --updates >= 1 and --start >= 0")
     from algorithms.registry import RegistryError
+    from bench.cli.runs import _parse_params
     from bench.errors import BenchError
 
     try:
