@@ -154,9 +154,13 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.repeat < 1:
         raise SystemExit("speed_vs_gmapping: --repeat must be at least 1")
-    bad = [kv for kv in args.param if "=" not in kv]
-    if bad:
-        raise SystemExit(f"speed_vs_gmapping: -p wants KEY=VALUE, got {bad[0]!r}")
+    from bench.cli.runs import _parse_params  # the CLI's own check, before the long runs
+    from bench.errors import ConfigError
+
+    try:
+        _parse_params(args.param)
+    except ConfigError as e:
+        raise SystemExit(f"speed_vs_gmapping: {e}") from None
     os.chdir(ROOT)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:

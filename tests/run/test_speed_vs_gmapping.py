@@ -99,5 +99,6 @@ def test_repeated_pairs_interleave_ours_and_gmappings_and_give_the_median(script
 
 
 def test_a_setting_without_a_value_is_refused(script):
-    with pytest.raises(SystemExit, match="KEY=VALUE"):
-        script.main(["-p", "proposal_samples"])
+    for bad in ("proposal_samples", "=5"):  # as slam -p refuses them
+        with pytest.raises(SystemExit, match="KEY=VALUE"):
+            script.main(["-p", bad])
